@@ -1,4 +1,4 @@
-# A variant of config/arena.yaml for the zero-shot analysis in docs/results/transfer: the physical world's motion and camera noise and placement error, with collisions decided by the cell of the robot's centre as in the grid world.
+# A variant of config/arena.yaml for the zero-shot analysis in docs/results/transfer: the physical world's motion and camera noise, placement error and walls, with obstacle collisions decided by the cell of the robot's centre as in the grid world (so a diagonal may pass an obstacle's corner).
 robot:
   wheel_diameter_m: 0.051
   wheel_base_m: 0.1495
@@ -16,7 +16,7 @@ arena:
     placement_heading_sd_deg: 0.0
   physical:
     contact: cell
-    wall: centre
+    wall: footprint
     snap_to_grid: false
     placement_sd_m: 0.01
     placement_heading_sd_deg: 2.0

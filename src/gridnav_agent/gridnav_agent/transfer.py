@@ -49,6 +49,7 @@ class Condition:
     seed: int
     records: list = field(default_factory=list)
     log: str = ""
+    cut_short: bool = False           # stopped by --max-minutes before its schedule was done
 
 
 def schedule_for(budget: int, test_every: int, test_episodes: int) -> list:
@@ -144,7 +145,8 @@ class Referee:
         self.rclpy.try_shutdown(context=self.context)
 
 
-def run_condition(cond: Condition, args, domain: int, workdir: Path) -> None:
+def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: float,
+                  on_block=lambda: None) -> None:
     data = gconfig.load("bringup.yaml")
     data = json.loads(json.dumps(data))  # a private copy
     for entry in data["nodes"]:
@@ -172,6 +174,10 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path) -> None:
     trained = 0
     try:
         for phase, n in cond.schedule:
+            if time.monotonic() > deadline:
+                cond.cut_short = True
+                print(f"[{cond.name}] stopped by --max-minutes after {trained} real training episodes", flush=True)
+                break
             if cond.agent["mode"] == "train":
                 referee.set_learning(phase == "train")
             for _ in range(n):
@@ -187,6 +193,7 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path) -> None:
                 acc = sum(r["outcome"] == "success" for r in block) / max(1, len(block))
                 print(f"[{cond.name}] after {trained} real training episodes: test accuracy {100 * acc:.1f}% "
                       f"({len(block)} episodes)", flush=True)
+                on_block()
     finally:
         referee.close()
         proc.send_signal(signal.SIGINT)
@@ -225,6 +232,8 @@ def main(argv=None) -> int:
     ap.add_argument("--camera-rate", type=float, default=15.0)
     ap.add_argument("--conditions", nargs="+", default=["zero-shot", "fine-tuned", "from-scratch"])
     ap.add_argument("--arena", help="a variant of config/arena.yaml to run the physical world with")
+    ap.add_argument("--max-minutes", type=float, default=0.0,
+                    help="stop starting new blocks after this long (0: run every schedule to its end)")
     ap.add_argument("--out", default="docs/results/transfer")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
@@ -248,14 +257,21 @@ def main(argv=None) -> int:
     }
     chosen = [conditions[c] for c in args.conditions]
     start = time.time()
+    deadline = time.monotonic() + (args.max_minutes * 60 if args.max_minutes > 0 else float("inf"))
+    lock = threading.Lock()
+
+    def write_report(final=False):  # after every test block, so a long run shows its progress
+        with lock:
+            report(chosen, args, policy, out, time.time() - start, argv, final)
     # Domains 91..101: away from the test suite's 1..90, so a test run beside an experiment hears neither.
-    threads = [threading.Thread(target=run_condition, args=(c, args, 91 + (i * 3 + os.getpid()) % 11, workdir))
+    threads = [threading.Thread(target=run_condition,
+                                args=(c, args, 91 + (i * 3 + os.getpid()) % 11, workdir, deadline, write_report))
                for i, c in enumerate(chosen)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    report(chosen, args, policy, out, time.time() - start, argv)
+    write_report(final=True)
     print(f"logs in {workdir}")
     return 0
 
@@ -271,18 +287,21 @@ def blocks(cond: Condition) -> list[dict]:
              "stuck": v.count("stuck")} for k, v in sorted(out.items())]
 
 
-def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float, argv) -> None:
+def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float, argv, final: bool = True) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     command = "ros2 run gridnav_agent transfer " + " ".join(sys.argv[1:] if argv is None else argv)
-    results = {c.name: {"blocks": blocks(c), "agent": c.agent, "records": c.records} for c in conds}
+    results = {c.name: {"blocks": blocks(c), "agent": c.agent, "records": c.records, "cut_short": c.cut_short}
+               for c in conds}
     (out / "transfer.json").write_text(json.dumps({"command": command, "policy": str(policy), "results": results},
                                                   indent=1))
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     for name, res in results.items():
         b = res["blocks"]
+        if not b:  # a condition that has not reached its first test block yet
+            continue
         if name == "zero-shot":
             ax.axhline(100 * b[0]["accuracy"], ls="--", color="gray", label=f"zero-shot ({b[0]['episodes']} episodes)")
         else:
@@ -300,7 +319,8 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
     lines = ["# Sim-to-real transfer in the physical arena model", "",
              f"Command: `{command}`  ",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; conditions ran side by "
-             f"side; {seconds / 60:.0f} min in all; finished {time.strftime('%Y-%m-%d %H:%M')}.  ",
+             f"side; {seconds / 60:.0f} min in all; {'finished' if final else 'IN PROGRESS, written'} "
+             f"{time.strftime('%Y-%m-%d %H:%M')}.  ",
              f"Simulator-trained policy: `{policy}`. Arena model: `{args.arena or 'config/arena.yaml'}`. "
              f"Scenario dynamic-dynamic, random obstacle count; physical world, "
              f"serial mode, robot speed x{args.time_scale:g}; test blocks of {args.test_episodes} greedy episodes "
@@ -311,14 +331,19 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
         cells = []
         for name in names:
             b = next((x for x in results[name]["blocks"] if x["trained"] == row), None)
-            if b is None and name == "zero-shot":
-                b = results[name]["blocks"][0] if row == 0 else None
+            if b is None and name == "zero-shot" and row == 0 and results[name]["blocks"]:
+                b = results[name]["blocks"][0]
             cells.append("-" if b is None else f"{100 * b['accuracy']:.0f} ({100 * b['collision']:.0f} / "
                          f"{100 * b['timeout']:.0f})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    short = [c.name for c in conds if c.cut_short]
+    if short:
+        lines += ["", f"Stopped by `--max-minutes` before the end of their schedule: {', '.join(short)} "
+                  "(their last row is the last test block they reached)."]
     lines += ["", "![transfer](transfer.png)", ""]
     (out / "transfer.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    if final:
+        print("\n".join(lines))
 
 
 if __name__ == "__main__":
