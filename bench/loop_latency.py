@@ -83,25 +83,32 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
     width, height = size
     spec = GridSpec.from_config()
     renderer = ArenaRenderer(spec, RenderStyle.from_config(width=width, height=height))
-    cells = [(4, 4), (4, 5)]   # the robot steps between two cells, so every move looks like one
+    # The robot steps between two cells, so every move looks like one. When an episode ends
+    # (the agent's step limit) the agent waits for the arena to be set up again: the script
+    # then moves the robot to a pair of cells far away, as a person resetting the arena would.
+    pairs = [((4, 4), (4, 5)), ((1, 7), (1, 8))]
     frames = {"none": renderer.background([(2, 2)])[:, :, ::-1].copy()}
-    for i, cell in enumerate(cells):
-        frames[i] = renderer.render_cell(cell, 0.0, [(2, 2)])[:, :, ::-1].copy()
+    for p, pair in enumerate(pairs):
+        for i, cell in enumerate(pair):
+            frames[p, i] = renderer.render_cell(cell, 0.0, [(2, 2)])[:, :, ::-1].copy()
     msgs = {k: image_codec.fill(Image(), v, "bgr8") for k, v in frames.items()}
     serial = SerialEnd()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     settle = float(config.ros_parameters("agent_node.yaml", "agent")["settle_time"])
+    logdir = os.environ.get("LOOP_LATENCY_LOGS")   # a folder to keep the nodes' output in, for diagnosis
+    def out(name):
+        return open(Path(logdir) / f"{name}-{width}x{height}.log", "w") if logdir else subprocess.DEVNULL
     procs = [
         subprocess.Popen([str(BIN / "perception"), "--ros-args", "-p", f"image_width:={width}",
                           "-p", f"image_height:={height}",
                           "-p", f"arena_corners:=[0.0,0.0,{width}.0,0.0,{width}.0,{height}.0,0.0,{height}.0]"],
-                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+                         env=env, stdout=out("perception"), stderr=subprocess.STDOUT),
         subprocess.Popen([str(BIN / "agent"), "--ros-args", "-p", f"policy:={policy}"],
-                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+                         env=env, stdout=out("agent"), stderr=subprocess.STDOUT),
         subprocess.Popen([str(BIN / "firebird_bridge"), "--ros-args", "-p", f"port:={serial.path}",
                           "-p", "turn_time_per_45deg:=0.02", "-p", "drive_time_per_cell:=0.03",
                           "-p", "settle_time:=0.0", "-p", "min_turn_time:=0.0", "-p", "cmd_timeout:=30.0"],
-                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+                         env=env, stdout=out("firebird_bridge"), stderr=subprocess.STDOUT),
     ]
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -126,7 +133,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
             pass
     threading.Thread(target=spin, daemon=True).start()
 
-    latencies, hops, late, move = [], [], 0, 0
+    latencies, hops, late, move, pair = [], [], 0, 0, 0
     shown_at = None           # when the first robot frame of this move was published
     seen_count = None
     next_tick = time.perf_counter()
@@ -141,26 +148,23 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
                     t_state = next((t for t in arrivals["/grid_state"] if t >= shown_at), t_byte)
                     t_action = next((t for t in arrivals["/action"] if t >= shown_at), t_byte)
                     hops.append((t_state - shown_at, t_action - t_state, t_byte - t_action))
-                    shown_at, seen_count = None, done["count"]
+                    shown_at = None
                     move += 1
-                elif now - shown_at > 1.0:       # the agent let that frame pass: start this move over
+                elif now - shown_at > 1.0:       # the agent let that frame pass (an episode ended): reset
                     late += 1
-                    shown_at, seen_count = None, None
+                    shown_at, seen_count, pair = None, None, 1 - pair
             ready = (done["count"] is not None and done["count"] != seen_count
                      and now - done["at"] > settle + 0.04)
-            if shown_at is None and ready:
-                key = move % 2
-            elif shown_at is not None:
-                key = move % 2
-            else:
-                key = "none"
+            key = (pair, move % 2) if (ready or shown_at is not None) else "none"
             msg = msgs[key]
             stamp = time.time()
             msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1) * 1e9)
             t_pub = time.perf_counter()
             pub.publish(msg)
             if key != "none" and shown_at is None:
-                shown_at = t_pub
+                # The move this frame starts is done at the first /move_done count after this one
+                # (read now: with a short move, it can come before the script reads the byte).
+                shown_at, seen_count = t_pub, done["count"]
             next_tick += 1.0 / RATE
             time.sleep(max(0.0, next_tick - time.perf_counter()))
     finally:
@@ -172,6 +176,9 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
             except subprocess.TimeoutExpired:
                 p.kill()
         rclpy.try_shutdown(context=ctx)
+    if len(latencies) <= 5:
+        raise SystemExit(f"loop_latency: only {len(latencies)} moves at {width}x{height} in the time allowed; "
+                         "the agent stopped acting (is its policy or tracker waiting on something?)")
     ms = np.array(latencies[5:]) * 1e3   # the first few include discovery and warm-up
     hop_ms = np.median(np.array(hops[5:]) * 1e3, axis=0)
     return {"size": f"{width}x{height}", "samples": len(ms), "late": late, "hops": hop_ms.tolist(),
@@ -192,7 +199,7 @@ def main() -> int:
             res = run((w, h), args.samples, policy, 91 + (os.getpid() + i) % 11)  # the tools' domains, not the tests'
             results.append(res)
             print(f"{res['size']}: {res['samples']} samples, median {res['median']:.1f} ms, p95 {res['p95']:.1f} ms, "
-                  f"p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} frames passed over); median hops "
+                  f"p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
                   + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
     lines = ["# Loop latency: camera frame to serial command", "",
              f"Command: `.venv/bin/python bench/loop_latency.py --samples {args.samples} --sizes {' '.join(args.sizes)}`  ",
