@@ -166,6 +166,32 @@ def test_physical_wall_stops_the_footprint_at_the_border():
     assert cell_of(pose.x, pose.y) == (7, 6) and p.arena.bumps == 1
 
 
+def test_physical_robot_at_a_slant_into_the_wall_slides_along_it():
+    # Placed against the west wall facing 4 degrees outwards (placement error), a forward
+    # command must still carry it north along the wall, not pin it there for good.
+    p = Player(PHYSICAL, (4, 0), [])
+    p.arena.robot.set_pose(RADIUS, 4.5, -math.radians(4.0))
+    p.arena.command(0.0, "forward")
+    p.arena.command(p.cal.drive_time_per_cell, "stop")
+    while p.t < p.cal.drive_time_per_cell + 0.5:
+        p.t += 0.01
+        assert p.arena.advance(p.t) is None
+    pose = p.arena.robot.pose
+    assert pose.x == pytest.approx(RADIUS, abs=1e-6)            # held at the wall...
+    assert 3.2 < pose.y < 3.8 and p.arena.bumps == 1            # ...but about one cell further north
+
+
+def test_ideal_world_does_not_slide_along_the_wall():
+    p = Player(IDEAL, (4, 0), [])
+    p.arena.robot.set_pose(0.5, 4.5, -math.radians(4.0))
+    p.arena.command(0.0, "forward")
+    p.arena.command(p.cal.drive_time_per_cell, "stop")
+    while p.t < p.cal.drive_time_per_cell + 0.5:
+        p.t += 0.01
+        p.arena.advance(p.t)
+    assert (p.arena.robot.pose.x, p.arena.robot.pose.y) == pytest.approx((0.5, 4.5), abs=1e-9)
+
+
 # ----------------------------------------------------------------------- step limit
 def test_timeout_after_max_steps_moves():
     p = Player(IDEAL, (6, 2), [])

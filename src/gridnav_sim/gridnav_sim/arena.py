@@ -16,11 +16,14 @@ Pure Python + numpy, no ROS. Two arenas share one episode record:
     row 0, ``y = 1``). The centre, not the footprint, because perception
     puts the agent bit in the cell that holds the centre: the agent sees the
     goal reached exactly when the arena declares it.
-  * **wall**: the arena's border stops the robot (``footprint``: its disc
-    touches it; ``centre``: its centre reaches a border cell's centre, so it
-    cannot move outwards at all, the grid world's "stay put"). A blocked
-    robot does not slide; its wheels spin, its heading may still turn. Each
-    move that meets the wall counts one bump.
+  * **wall**: the arena's border stops the robot. ``footprint``: its disc
+    touches it, and a robot driving at the wall at a slant slides along it
+    (only the motion into the wall is stopped), as a real one scrapes along;
+    without sliding, a robot placed against a wall and facing a hair outwards
+    could never drive away. ``centre``: its centre reaches a border cell's
+    centre and a move outwards does not happen at all, the grid world's "stay
+    put"; its wheels spin, its heading may still turn. Each move that meets
+    the wall counts one bump.
   * **step limit**: moves are counted as ``forward`` commands (the bridge
     sends one per action); once ``max_steps`` moves are done and the robot
     has come to rest, an episode that has not ended is a timeout.
@@ -396,6 +399,11 @@ class ContinuousArena(_Episode):
             if not self._bumped_this_move:
                 self.bumps += 1
                 self._bumped_this_move = True
+            if self.world.rules.wall == "footprint":
+                slid = Pose(min(max(new.x, x0), x1), min(max(new.y, y0), y1), new.heading)
+                if self._squares and circle_hits(slid.x, slid.y, self._radius, self._squares) is not None:
+                    return Verdict.BLOCK   # sliding along the wall would push it into a block
+                return slid
             return Verdict.BLOCK
         return Verdict.ACCEPT
 

@@ -74,7 +74,8 @@ class Verdict(IntEnum):
     CONTACT = 3  # refuse the step (keep the old pose), then stop dead and stop integrating
 
 
-Guard = Callable[[Pose, Pose], Verdict]
+# A guard may also answer with a Pose: take that pose instead of the step's (e.g. slid along a wall).
+Guard = Callable[[Pose, Pose], "Verdict | Pose"]
 
 
 def _number(section: str, name: str, value, minimum: float = 0.0, positive: bool = False) -> float:
@@ -369,7 +370,9 @@ class DiffDriveRobot:
         verdict = guard(old, new) if guard is not None else Verdict.ACCEPT
         if verdict == Verdict.CONTACT:
             return verdict
-        if verdict == Verdict.BLOCK:
+        if isinstance(verdict, Pose):
+            new, verdict = verdict, Verdict.BLOCK   # the guard's own pose, e.g. slid along a wall
+        elif verdict == Verdict.BLOCK:
             new = Pose(old.x, old.y, new.heading)   # wheels turn, the body stays against the wall
         self.odometer_m += math.hypot(new.x - old.x, new.y - old.y) * self.cell_size_m
         self._x, self._y, self._h = new
