@@ -235,6 +235,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-minutes", type=float, default=0.0,
                     help="stop starting new blocks after this long (0: run every schedule to its end)")
     ap.add_argument("--out", default="docs/results/transfer")
+    ap.add_argument("--domain-id", type=int, default=None,
+                    help="ROS domain of the first condition, the next ones counting up (default: from 91..101)")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
     policy = ensure_sim_policy(args)
@@ -263,9 +265,9 @@ def main(argv=None) -> int:
     def write_report(final=False):  # after every test block, so a long run shows its progress
         with lock:
             report(chosen, args, policy, out, time.time() - start, argv, final)
-    # Domains 91..101: away from the test suite's 1..90, so a test run beside an experiment hears neither.
-    threads = [threading.Thread(target=run_condition,
-                                args=(c, args, 91 + (i * 3 + os.getpid()) % 11, workdir, deadline, write_report))
+    def domain(i):  # by default 91..101: away from the test suite's 1..90, so neither hears the other
+        return args.domain_id + i if args.domain_id is not None else 91 + (i * 3 + os.getpid()) % 11
+    threads = [threading.Thread(target=run_condition, args=(c, args, domain(i), workdir, deadline, write_report))
                for i, c in enumerate(chosen)]
     for t in threads:
         t.start()
@@ -285,6 +287,53 @@ def blocks(cond: Condition) -> list[dict]:
     return [{"trained": k, "episodes": len(v), "accuracy": v.count("success") / len(v),
              "collision": v.count("collision") / len(v), "timeout": v.count("timeout") / len(v),
              "stuck": v.count("stuck")} for k, v in sorted(out.items())]
+
+
+def failure_kind(episode: dict | None) -> str:
+    """Why a test episode failed, from the sim's record of it.
+
+    A collision whose contact came with the robot's centre still outside the obstacle's cell
+    is a scrape by the round footprint, which the grid world (deciding by the centre's cell)
+    would not have counted: on a diagonal heading, the corner of an obstacle beside the path;
+    on a straight one, a side, after drift. Otherwise the centre itself entered the cell.
+    """
+    import math
+
+    if episode is None:
+        return "no record (stuck)"
+    if episode["outcome"] == "timeout":
+        return "timeout"
+    if episode["outcome"] != "collision":
+        return episode["outcome"]
+    contact, hit = episode.get("contact"), episode.get("hit")
+    if not contact or not hit:
+        return "collision"
+    if (math.floor(contact[1]), math.floor(contact[0])) == tuple(hit):
+        return "centre entered the obstacle's cell"
+    octant = round(episode["final_pose"][2] / (math.pi / 4)) % 8
+    return ("footprint scraped a corner on a diagonal move" if octant % 2
+            else "footprint scraped a side on a straight move")
+
+
+def failure_table(results: dict) -> list[str]:
+    kinds: dict[str, dict[str, int]] = {}
+    totals = {}
+    for name, res in results.items():
+        tests = [r for r in res["records"] if r["phase"] == "test"]
+        totals[name] = len(tests)
+        for r in tests:
+            if r["outcome"] != "success":
+                kinds.setdefault(failure_kind(r["episode"]), {}).setdefault(name, 0)
+                kinds[failure_kind(r["episode"])][name] += 1
+    if not kinds:
+        return []
+    names = list(results)
+    lines = ["", "Why test episodes failed (all test blocks pooled; share of that condition's test episodes, %):", "",
+             "| failure | " + " | ".join(f"{n} ({totals[n]})" for n in names) + " |", "|---|" + "---|" * len(names)]
+    for kind, counts in sorted(kinds.items(), key=lambda kv: -sum(kv[1].values())):
+        lines.append(f"| {kind} | " + " | ".join(f"{100 * counts.get(n, 0) / max(1, totals[n]):.1f}"
+                                                for n in names) + " |")
+    return lines
 
 
 def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float, argv, final: bool = True) -> None:
@@ -336,6 +385,7 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
             cells.append("-" if b is None else f"{100 * b['accuracy']:.0f} ({100 * b['collision']:.0f} / "
                          f"{100 * b['timeout']:.0f})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    lines += failure_table(results)
     short = [c.name for c in conds if c.cut_short]
     if short:
         lines += ["", f"Stopped by `--max-minutes` before the end of their schedule: {', '.join(short)} "
