@@ -20,6 +20,7 @@ Writes docs/bench/learning.md and docs/bench/learning.png.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import time
 
@@ -33,7 +34,9 @@ from gridnav_sim.model import GridSpec
 
 SCENARIO, OBSTACLES, SEED = "dynamic-dynamic", "random", 0
 OUT = fragment.FOLDER
-STEPS_PER_EPISODE = 6   # a rough mean, to turn the episode budget into SB3's step budget
+STEPS_PER_EPISODE = 6   # a rough mean, to turn the episode budget into SB3's nominal step budget
+ROOM = 4                # steps allowed past the nominal budget, as a multiple of it (see run_sb3)
+FIVE_TIMES = 5.0        # issue 3: `fast` reaches 90% at least 5x sooner than the peer
 
 SB3_SETTINGS = {
     "sb3-defaults": dict(n_envs=1, kwargs={}),
@@ -54,7 +57,8 @@ def run_gridnav(preset: str, episodes: int, eval_every: int) -> list[dict]:
              "wall_time": h["wall_time"]} for h in t.history]
 
 
-def run_sb3(name: str, episodes: int, eval_every: int) -> list[dict]:
+def run_sb3(name: str, episodes: int, eval_every: int, time_cap: float = 0.0) -> list[dict]:
+    """SB3 DQN for ``episodes``; then on, while it is below 90% and under ``time_cap`` s of training."""
     import gymnasium as gym
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
@@ -66,7 +70,14 @@ def run_sb3(name: str, episodes: int, eval_every: int) -> list[dict]:
     setting = SB3_SETTINGS[name]
     env = make_vec_env("GridNav-v0", n_envs=setting["n_envs"], seed=SEED,
                        env_kwargs=dict(scenario=SCENARIO, obstacles=OBSTACLES))
-    model = DQN("MlpPolicy", env, seed=SEED, device="cpu", verbose=0, **setting["kwargs"])
+    # SB3 spreads exploration over a fraction of total_timesteps. The nominal run is the episode
+    # budget in steps; room is left past it (for the 5x check) by a larger total with the fraction
+    # divided alike, so ε falls over exactly the same steps as in a run of the nominal length.
+    nominal = episodes * STEPS_PER_EPISODE * 4
+    kwargs = dict(setting["kwargs"])
+    default = inspect.signature(DQN.__init__).parameters["exploration_fraction"].default
+    kwargs["exploration_fraction"] = kwargs.get("exploration_fraction", default) / ROOM
+    model = DQN("MlpPolicy", env, seed=SEED, device="cpu", verbose=0, **kwargs)
     history: list[dict] = []
 
     class Milestones(BaseCallback):
@@ -85,9 +96,13 @@ def run_sb3(name: str, episodes: int, eval_every: int) -> list[dict]:
                 print(f"  {name}: {self.next} episodes, {100 * res.accuracy:.1f}%, {self.spent:.0f} s", flush=True)
                 self.next += eval_every
                 self.clock = time.perf_counter()
-            return self.episodes < episodes
+            if self.episodes < episodes:
+                return True
+            # Past the shared budget: go on only to see whether it gets to 90% in the time allowed.
+            reached = any(h["accuracy"] >= 0.9 for h in history)
+            return not reached and self.spent + (time.perf_counter() - self.clock) < time_cap
 
-    model.learn(total_timesteps=episodes * STEPS_PER_EPISODE * 4, callback=Milestones())
+    model.learn(total_timesteps=nominal * ROOM, callback=Milestones())   # the callback ends it sooner
     return history
 
 
@@ -109,7 +124,10 @@ def main() -> int:
         if name.startswith("gridnav-"):
             results[name] = run_gridnav(name.split("-", 1)[1], args.episodes, args.eval_every)
         else:
-            results[name] = run_sb3(name, args.episodes, args.eval_every)
+            # The goal is 90% at least 5x sooner than the peer: if the peer has not got there within
+            # the shared episode budget, it trains on until 5x `fast`'s time to 90% (or 90%).
+            t90 = first_time(results.get("gridnav-fast", []), 0.9)
+            results[name] = run_sb3(name, args.episodes, args.eval_every, FIVE_TIMES * t90 if t90 else 0.0)
     write_report(results, args)
     return 0
 
@@ -145,11 +163,23 @@ def write_report(results: dict, args) -> None:
              f"{args.eval_every} episodes; training wall time only.", "",
              "| contender | final accuracy | final path-cost ratio | best accuracy | time to 90% | time to 99% | training time |",
              "|---|---|---|---|---|---|---|"]
+    def at_budget(hist):  # the shared budget's milestone (SB3 may have trained on past it)
+        return [h for h in hist if h["episodes"] <= args.episodes]
+
     for name, hist in results.items():
-        last = hist[-1]
+        last = at_budget(hist)[-1]
         lines.append(f"| {name} | {100 * last['accuracy']:.1f}% | {last['path_cost_ratio']:.3f} | "
-                     f"{100 * max(h['accuracy'] for h in hist):.1f}% | {fmt(first_time(hist, 0.9))} | "
-                     f"{fmt(first_time(hist, 0.99))} | {last['wall_time']:.0f} s |")
+                     f"{100 * max(h['accuracy'] for h in at_budget(hist)):.1f}% | "
+                     f"{fmt(first_time(at_budget(hist), 0.9))} | "
+                     f"{fmt(first_time(at_budget(hist), 0.99))} | {last['wall_time']:.0f} s |")
+    longer = {n: h for n, h in results.items() if h[-1]["episodes"] > args.episodes}
+    if longer:
+        lines += ["", f"Below 90% at the shared budget, these trained on (past {args.episodes} episodes) until "
+                  f"{FIVE_TIMES:g}x `fast`'s time to 90% or 90%, whichever came first:", "",
+                  "| contender | episodes | training time | accuracy then | time to 90% |", "|---|---|---|---|---|"]
+        for name, hist in longer.items():
+            lines.append(f"| {name} | {hist[-1]['episodes']} | {hist[-1]['wall_time']:.0f} s | "
+                         f"{100 * hist[-1]['accuracy']:.1f}% | {fmt(first_time(hist, 0.9))} |")
     fast = results.get("gridnav-fast")
     if fast:
         lines += ["", "Against the goals of issue 3:"]
@@ -162,18 +192,22 @@ def write_report(results: dict, args) -> None:
                      f"{'met' if t99 is not None and t99 <= 180 else 'NOT met'}.")
         t90 = first_time(fast, 0.9)
         for peer in ("sb3-defaults", "sb3-tuned"):
-            if peer in results:
-                p90 = first_time(results[peer], 0.9)
-                higher = last["accuracy"] > results[peer][-1]["accuracy"]
+            if peer in results and t90:
+                hist = results[peer]
+                p90 = first_time(hist, 0.9)
+                peer_last = at_budget(hist)[-1]
+                higher = last["accuracy"] > peer_last["accuracy"]
                 if p90 is None:
-                    verdict = (f"{peer} never reached 90% in {results[peer][-1]['wall_time']:.0f} s of training, "
-                               f"so `fast` (90% after {fmt(t90)}) was more than "
-                               f"{results[peer][-1]['wall_time'] / t90:.0f}x sooner")
+                    ratio = hist[-1]["wall_time"] / t90
+                    verdict = (f"{peer} never reached 90% ({hist[-1]['episodes']} episodes, "
+                               f"{hist[-1]['wall_time']:.0f} s of training), `fast` did after {fmt(t90)}: more "
+                               f"than {ratio:.1f}x sooner, {'met' if ratio >= FIVE_TIMES else 'NOT shown'}")
                 else:
-                    verdict = f"{peer} reached 90% after {p90:.0f} s, `fast` after {fmt(t90)}: {p90 / t90:.1f}x sooner"
-                lines.append(f"- 90% at least 5x sooner than {peer}, and ending higher: {verdict}; final "
-                             f"{100 * last['accuracy']:.1f}% vs {100 * results[peer][-1]['accuracy']:.1f}%"
-                             f" ({'higher' if higher else 'NOT higher'}).")
+                    verdict = (f"{peer} reached 90% after {p90:.0f} s, `fast` after {fmt(t90)}: {p90 / t90:.1f}x "
+                               f"sooner, {'met' if p90 / t90 >= FIVE_TIMES else 'NOT met'}")
+                lines.append(f"- 90% at least 5x sooner than {peer}, and ending higher: {verdict}; at "
+                             f"{args.episodes} episodes {100 * last['accuracy']:.1f}% vs "
+                             f"{100 * peer_last['accuracy']:.1f}% ({'higher' if higher else 'NOT higher'}).")
     lines += ["", "![accuracy against wall time](learning.png)"]
     fragment.write("learning.md", lines)
 
