@@ -49,7 +49,7 @@ class Condition:
     seed: int
     records: list = field(default_factory=list)
     log: str = ""
-    cut_short: bool = False           # stopped by --max-minutes before its schedule was done
+    cut_short: bool = False           # training stopped by --max-minutes before its schedule was done
 
 
 def schedule_for(budget: int, test_every: int, test_episodes: int) -> list:
@@ -174,13 +174,17 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
     trained = 0
     try:
         for phase, n in cond.schedule:
-            if time.monotonic() > deadline:
-                cond.cut_short = True
-                print(f"[{cond.name}] stopped by --max-minutes after {trained} real training episodes", flush=True)
-                break
+            if cond.cut_short and phase == "train":
+                break   # the time is up: the test block after the last training has run
             if cond.agent["mode"] == "train":
                 referee.set_learning(phase == "train")
             for _ in range(n):
+                if phase == "train" and time.monotonic() > deadline:
+                    # Stop training, but still measure what was learned: the next test block runs.
+                    cond.cut_short = True
+                    print(f"[{cond.name}] --max-minutes: training stopped after {trained} real training "
+                          "episodes; one last test block", flush=True)
+                    break
                 if proc.poll() is not None:
                     raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}")
                 rec, agent_view = referee.play(episode_timeout, see_end=10.0)
@@ -226,6 +230,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sim-episodes", type=int, default=20000, help="simulator budget when training one")
     ap.add_argument("--episodes", type=int, default=500, help="real training episodes per learning condition")
     ap.add_argument("--test-every", type=int, default=100, help="real training episodes between test blocks")
+    ap.add_argument("--scratch-test-every", type=int, default=250,
+                    help="the same for from-scratch, whose test blocks are slow (an untrained policy times out)")
     ap.add_argument("--test-episodes", type=int, default=50, help="greedy test episodes per block")
     ap.add_argument("--zero-shot-episodes", type=int, default=200)
     ap.add_argument("--time-scale", type=float, default=4.0, help="robot speed-up (the data path stays real)")
@@ -233,7 +239,7 @@ def main(argv=None) -> int:
     ap.add_argument("--conditions", nargs="+", default=["zero-shot", "fine-tuned", "from-scratch"])
     ap.add_argument("--arena", help="a variant of config/arena.yaml to run the physical world with")
     ap.add_argument("--max-minutes", type=float, default=0.0,
-                    help="stop starting new blocks after this long (0: run every schedule to its end)")
+                    help="stop training after this long, then run one last test block (0: no limit)")
     ap.add_argument("--out", default="docs/results/transfer")
     ap.add_argument("--domain-id", type=int, default=None,
                     help="ROS domain of the first condition, the next ones counting up (default: from 91..101)")
@@ -255,7 +261,8 @@ def main(argv=None) -> int:
         "from-scratch": Condition("from-scratch", dict(learn, policy="", run_dir=str(workdir / "from-scratch"),
                                                        epsilon_start=1.0, epsilon_end=0.05,
                                                        epsilon_decay_episodes=args.episodes // 2),
-                                  schedule_for(args.episodes, args.test_every, args.test_episodes), seed=202),
+                                  schedule_for(args.episodes, args.scratch_test_every, args.test_episodes),
+                                  seed=202),
     }
     chosen = [conditions[c] for c in args.conditions]
     start = time.time()
@@ -388,8 +395,8 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
     lines += failure_table(results)
     short = [c.name for c in conds if c.cut_short]
     if short:
-        lines += ["", f"Stopped by `--max-minutes` before the end of their schedule: {', '.join(short)} "
-                  "(their last row is the last test block they reached)."]
+        lines += ["", f"Training stopped by `--max-minutes` before the end of the schedule: {', '.join(short)} "
+                  "(the last row is the test block run after the last training episode)."]
     lines += ["", "![transfer](transfer.png)", ""]
     (out / "transfer.md").write_text("\n".join(lines))
     if final:
