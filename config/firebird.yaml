@@ -65,3 +65,8 @@
     # Age (s) up to which a /robot_pose is trusted for the heading of the next
     # move; an older pose, or none, and the dead-reckoned heading is used.
     pose_timeout: 0.5
+    # heading: turn to the action's heading, drive one cell (1.41 on diagonals), as the
+    # paper's robot does. cell_centre: turn and drive to the centre of the action's cell
+    # from the position in /robot_pose, which takes out the sideways drift of earlier moves
+    # (without a fresh pose, the move is planned as for heading).
+    aim: heading

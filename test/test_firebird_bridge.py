@@ -190,6 +190,23 @@ def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
         assert "sent stop to" in bridge.output()
 
 
+def test_aim_cell_centre_drives_back_onto_the_grid(robot, probe, domain_id):
+    with NodeProcess("firebird_bridge", domain_id=domain_id, params=params(robot.path, aim="cell_centre")):
+        robot.wait(lambda log: log, timeout=15)
+        done, action, pose = ros_setup(probe)
+        probe.wait_for("/firebird/status", lambda m: m.data == "idle")
+        # 0.4 cells right of its cell's centre (column 4), facing north: it turns left onto the
+        # line to the next cell's centre (22 degrees) and drives the hypotenuse.
+        pose.publish(Pose2D(x=4.9, y=6.5, theta=0.0))
+        time.sleep(0.1)
+        t0 = time.monotonic()
+        action.publish(UInt8(data=N))
+        angle = math.degrees(math.atan2(0.4, 1.0))
+        assert_move(robot.wait_move(t0), [("left", angle / 45 * TURN), ("stop", SETTLE),
+                                          ("forward", math.hypot(0.4, 1.0) * DRIVE), ("stop", None)])
+        probe.wait_for("/move_done", lambda m: m.data == 1, since=t0)
+
+
 def test_watchdog_stops_while_idle_and_lets_a_long_move_finish(robot, probe, domain_id):
     timeout = 0.4
     with NodeProcess("firebird_bridge", domain_id=domain_id,
@@ -278,3 +295,6 @@ def test_bad_parameters_exit_with_a_clear_error(domain_id):
                      params={"byte_stop": "'55'", "port": "/dev/null"}) as bridge:
         assert bridge.proc.wait(15) == 2
         assert "byte for 'stop' must be a string of exactly one character" in bridge.output()
+    with NodeProcess("firebird_bridge", domain_id=domain_id, params={"aim": "target", "port": "/dev/null"}) as bridge:
+        assert bridge.proc.wait(15) == 2
+        assert "aim must be one of ('heading', 'cell_centre'), got 'target'" in bridge.output()

@@ -7,7 +7,7 @@ import pytest
 
 from gridnav_firebird.protocol import (
     ByteMap, Calibration, EchoChecker, HeadingTracker, PlanRun, ProtocolError, Segment,
-    action_heading, check_action, normalize, plan_move, turn_angle)
+    action_heading, aim_at_cell_centre, check_action, normalize, plan_move, turn_angle)
 
 N, NE, E, SE, S, SW, W, NW = range(8)
 CAL = Calibration(turn_time_per_45deg=0.3, drive_time_per_cell=1.25, settle_time=0.2, min_turn_time=0.05)
@@ -43,6 +43,26 @@ def test_hand_worked_moves():
     plan = plan_move(action_heading(E), NW, CAL)
     assert plan.segments[0] == Segment(b"4", 0.9)
     assert plan.turn == pytest.approx(-3 * 45 * DEG)
+
+
+def test_aiming_at_the_cell_centre_takes_out_sideways_drift():
+    # On its cell's centre, aiming is the action's heading and one cell (sqrt 2 on a diagonal).
+    assert aim_at_cell_centre((4.5, 3.5), N) == pytest.approx((0.0, 1.0))
+    assert aim_at_cell_centre((4.5, 3.5), NE) == pytest.approx((45 * DEG, math.sqrt(2)))
+    # 0.2 cells right of centre in cell (3, 4), going north: to (4.5, 2.5), a little left of north.
+    heading, distance = aim_at_cell_centre((4.7, 3.5), N)
+    assert heading == pytest.approx(normalize(math.atan2(-0.2, 1.0))) and distance == pytest.approx(math.hypot(0.2, 1))
+    # behind the centre, going east: further to drive
+    assert aim_at_cell_centre((4.2, 3.5), E) == pytest.approx((90 * DEG, 1.3))
+
+
+def test_a_move_with_a_measured_position_drives_to_the_next_centre():
+    plan = plan_move(0.0, N, CAL, position=(4.7, 3.5))
+    assert plan.segments[0].byte == b"4"                      # a small turn left, back onto the column
+    assert plan.distance == pytest.approx(math.hypot(0.2, 1.0))
+    assert plan.segments[-2] == Segment(b"8", CAL.quantize(plan.distance * 1.25))
+    # on the centre and facing the action: the plan without a position
+    assert plan_move(0.0, E, CAL, position=(4.5, 3.5)).segments == plan_move(0.0, E, CAL).segments
 
 
 @pytest.mark.parametrize("heading", range(8))

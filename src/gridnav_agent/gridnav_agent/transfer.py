@@ -156,6 +156,8 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                                        auto_reset=False, camera_rate=args.camera_rate)
         if entry["name"] == "agent":
             entry["parameters"] = dict(cond.agent)
+        if entry["name"] == "firebird_bridge" and args.bridge_aim:
+            entry["parameters"]["aim"] = args.bridge_aim
     cfg = workdir / f"bringup-{cond.name}.yaml"
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
     log_path = workdir / f"{cond.name}.log"
@@ -238,6 +240,8 @@ def main(argv=None) -> int:
     ap.add_argument("--camera-rate", type=float, default=15.0)
     ap.add_argument("--conditions", nargs="+", default=["zero-shot", "fine-tuned", "from-scratch"])
     ap.add_argument("--arena", help="a variant of config/arena.yaml to run the physical world with")
+    ap.add_argument("--bridge-aim", choices=["heading", "cell_centre"],
+                    help="the bridge's aim parameter (default: config/firebird.yaml's)")
     ap.add_argument("--max-minutes", type=float, default=0.0,
                     help="stop training after this long, then run one last test block (0: no limit)")
     ap.add_argument("--out", default="docs/results/transfer")
@@ -377,7 +381,8 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; conditions ran side by "
              f"side; {seconds / 60:.0f} min in all; {'finished' if final else 'IN PROGRESS, written'} "
              f"{time.strftime('%Y-%m-%d %H:%M')}.  ",
-             f"Simulator-trained policy: `{policy}`. Arena model: `{args.arena or 'config/arena.yaml'}`. "
+             f"Simulator-trained policy: `{policy}`. Arena model: `{args.arena or 'config/arena.yaml'}`; "
+             f"bridge aim: {args.bridge_aim or 'config/firebird.yaml'}. "
              f"Scenario dynamic-dynamic, random obstacle count; physical world, "
              f"serial mode, robot speed x{args.time_scale:g}; test blocks of {args.test_episodes} greedy episodes "
              f"(zero-shot: {args.zero_shot_episodes}).", "",

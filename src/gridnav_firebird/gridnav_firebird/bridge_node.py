@@ -50,7 +50,10 @@ DESCRIPTIONS = {
     "cmd_timeout": "watchdog: seconds without an action after which stop is sent (and repeated while idle)",
     "reconnect_period": "seconds between attempts to open a missing or dropped port",
     "pose_timeout": "seconds a /robot_pose stays fresh enough to give the heading",
+    "aim": "heading: turn to the action's heading and drive 1 (1.41) cells; cell_centre: turn and drive to the "
+           "centre of the action's cell from the measured position (needs /robot_pose)",
 }
+AIMS = ("heading", "cell_centre")
 
 IDLE, MOVING, DISCONNECTED = "idle", "moving", "disconnected"
 
@@ -76,6 +79,8 @@ class FirebirdBridge(Node):
         for name in ("cmd_timeout", "reconnect_period", "pose_timeout"):
             if not (math.isfinite(getattr(p, name)) and getattr(p, name) > 0):
                 raise ParameterError(f"{NODE_NAME}: {name} must be a positive number of seconds, got {getattr(p, name)}")
+        if p.aim not in AIMS:
+            raise ParameterError(f"{NODE_NAME}: aim must be one of {AIMS}, got {p.aim!r}")
         if p.baud <= 0:
             raise ParameterError(f"{NODE_NAME}: baud must be positive, got {p.baud}")
         if not p.port:
@@ -85,7 +90,7 @@ class FirebirdBridge(Node):
         self.echo = protocol.EchoChecker()
 
         self._pending: tuple[int, float] | None = None   # (action, arrival), stored by the callback
-        self._pose: tuple[float, float] | None = None     # (theta, arrival)
+        self._pose: tuple[float, float, float, float] | None = None   # (theta, x, y, arrival)
         self._run: protocol.PlanRun | None = None
         self._last_activity = time.monotonic()            # last action or last stop sent
         self.moves_done = 0
@@ -135,8 +140,8 @@ class FirebirdBridge(Node):
         self._schedule(0.0)
 
     def _on_pose(self, msg: Pose2D) -> None:
-        if math.isfinite(msg.theta):
-            self._pose = (msg.theta, time.monotonic())
+        if math.isfinite(msg.theta) and math.isfinite(msg.x) and math.isfinite(msg.y):
+            self._pose = (msg.theta, msg.x, msg.y, time.monotonic())
 
     # --------------------------------------------------------------- timers
     def _on_motion_timer(self) -> None:
@@ -159,7 +164,11 @@ class FirebirdBridge(Node):
         action, _ = self._pending
         self._pending = None
         heading, source = self._heading(now)
-        plan = protocol.plan_move(heading, action, self.calibration, self.byte_map)
+        position = None
+        if self.params.aim == "cell_centre" and source == "pose":
+            position = self._pose[1], self._pose[2]
+            source = f"pose at ({position[0]:.2f}, {position[1]:.2f})"
+        plan = protocol.plan_move(heading, action, self.calibration, self.byte_map, position)
         self.tracker.reset(plan.start_heading)
         self.tracker.apply(plan)
         self._run = protocol.PlanRun(plan, now)
@@ -176,7 +185,7 @@ class FirebirdBridge(Node):
         self._set_status(IDLE)
 
     def _heading(self, now: float) -> tuple[float, str]:
-        if self._pose is not None and now - self._pose[1] <= self.params.pose_timeout:
+        if self._pose is not None and now - self._pose[3] <= self.params.pose_timeout:
             return self._pose[0], "pose"
         return self.tracker.heading, "dead reckoning"
 

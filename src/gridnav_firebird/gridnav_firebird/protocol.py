@@ -193,11 +193,36 @@ def turn_angle(heading: float, target: float) -> float:
     return delta
 
 
-def plan_move(heading: float, action, calibration: Calibration, byte_map: ByteMap = ByteMap()) -> Plan:
-    """The timed bytes that turn the robot from ``heading`` to ``action``'s heading and drive one cell."""
+def aim_at_cell_centre(position: tuple[float, float], action: int) -> tuple[float, float]:
+    """Heading and distance from ``position`` (x column, y row, in cells) to the centre of the
+    cell that ``action`` leads to from the cell holding ``position``.
+
+    Aiming at the next cell's centre, rather than driving along the action's heading, takes
+    out the sideways drift that the previous moves left: the robot is back on the grid's
+    lines after every move.
+    """
+    x, y = position
+    heading = action_heading(action)
+    target_x = math.floor(x) + 0.5 + round(math.sin(heading))
+    target_y = math.floor(y) + 0.5 - round(math.cos(heading))
+    dx, dy = target_x - x, target_y - y
+    return normalize(math.atan2(dx, -dy)), math.hypot(dx, dy)
+
+
+def plan_move(heading: float, action, calibration: Calibration, byte_map: ByteMap = ByteMap(),
+              position: tuple[float, float] | None = None) -> Plan:
+    """The timed bytes that turn the robot from ``heading`` to ``action``'s heading and drive one cell.
+
+    With ``position`` (the robot's measured x column, y row in cells), the turn and the drive
+    aim at the centre of the action's cell instead (:func:`aim_at_cell_centre`).
+    """
     action = check_action(action)
     start = normalize(heading)
-    angle = turn_angle(start, action * STEP)
+    if position is not None:
+        target_heading, distance = aim_at_cell_centre(position, action)
+    else:
+        target_heading, distance = action * STEP, (DIAGONAL_CELLS if action % 2 else 1.0)
+    angle = turn_angle(start, target_heading)
     turn_time = calibration.quantize(abs(angle) / STEP * calibration.turn_time_per_45deg)
     segments: list[Segment] = []
     turned = 0.0
@@ -208,7 +233,6 @@ def plan_move(heading: float, action, calibration: Calibration, byte_map: ByteMa
         settle = calibration.quantize(calibration.settle_time)
         if settle > 0:
             segments.append(Segment(byte_map.stop, settle))
-    distance = DIAGONAL_CELLS if action % 2 else 1.0
     segments.append(Segment(byte_map.forward, calibration.quantize(distance * calibration.drive_time_per_cell)))
     segments.append(Segment(byte_map.stop, 0.0))
     return Plan(action, tuple(segments), turned, distance, start, normalize(start + turned))
