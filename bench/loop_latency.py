@@ -32,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import UInt8, UInt8MultiArray, UInt32
 
+from gridnav_agent.transfer import claim_domains
 from gridnav_sim import config, image_codec
 from gridnav_sim.model import GridSpec
 from gridnav_sim.render import ArenaRenderer, RenderStyle
@@ -194,9 +195,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         policy = make_policy(Path(tmp))
         results = []
-        for i, size in enumerate(args.sizes):
+        domain = claim_domains(1)[0]   # a tools' domain (not the tests'), held against other experiments
+        for size in args.sizes:
             w, h = (int(x) for x in size.split("x"))
-            res = run((w, h), args.samples, policy, 91 + (os.getpid() + i) % 11)  # the tools' domains, not the tests'
+            res = run((w, h), args.samples, policy, domain)
             results.append(res)
             print(f"{res['size']}: {res['samples']} samples, median {res['median']:.1f} ms, p95 {res['p95']:.1f} ms, "
                   f"p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "

@@ -211,6 +211,34 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
         cond.log = str(log_path)
 
 
+TOOL_DOMAINS = range(91, 102)   # away from the test suite's 1..90, so neither hears the other
+_claimed: list = []             # the open lock files: held until this process exits
+
+
+def claim_domains(n: int) -> list[int]:
+    """``n`` ROS domains from TOOL_DOMAINS that no other process of this machine holds.
+
+    Two experiments on one domain would hear each other's camera, states and resets, so each
+    domain is claimed with an exclusive lock on a file in the temp folder, held for the run.
+    """
+    import fcntl
+
+    got = []
+    for d in TOOL_DOMAINS:
+        f = open(Path(tempfile.gettempdir()) / f"gridnav-ros-domain-{d}.lock", "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _claimed.append(f)
+        got.append(d)
+        if len(got) == n:
+            return got
+    raise SystemExit(f"error: only {len(got)} of the ROS domains {TOOL_DOMAINS.start}..{TOOL_DOMAINS.stop - 1} "
+                     f"are free and this run needs {n}; wait for the other experiments or pass --domain-id")
+
+
 def ensure_sim_policy(args) -> Path:
     if args.policy:
         path = Path(args.policy)
@@ -246,7 +274,7 @@ def main(argv=None) -> int:
                     help="stop training after this long, then run one last test block (0: no limit)")
     ap.add_argument("--out", default="docs/results/transfer")
     ap.add_argument("--domain-id", type=int, default=None,
-                    help="ROS domain of the first condition, the next ones counting up (default: from 91..101)")
+                    help="ROS domain of the first condition, the next ones counting up (default: free ones of 91..101)")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
     policy = ensure_sim_policy(args)
@@ -276,10 +304,12 @@ def main(argv=None) -> int:
     def write_report(final=False):  # after every test block, so a long run shows its progress
         with lock:
             report(chosen, args, policy, out, time.time() - start, argv, final)
-    def domain(i):  # by default 91..101: away from the test suite's 1..90, so neither hears the other
-        return args.domain_id + i if args.domain_id is not None else 91 + (i * 3 + os.getpid()) % 11
-    threads = [threading.Thread(target=run_condition, args=(c, args, domain(i), workdir, deadline, write_report))
-               for i, c in enumerate(chosen)]
+    if args.domain_id is not None:
+        domains = [args.domain_id + i for i in range(len(chosen))]
+    else:
+        domains = claim_domains(len(chosen))
+    threads = [threading.Thread(target=run_condition, args=(c, args, d, workdir, deadline, write_report))
+               for c, d in zip(chosen, domains)]
     for t in threads:
         t.start()
     for t in threads:
