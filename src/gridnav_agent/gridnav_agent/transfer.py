@@ -171,6 +171,7 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
         env["GRIDNAV_CONFIG_DIR"] = str(folder)
     proc = subprocess.Popen([str(BIN / "bringup"), "--config", str(cfg), "--time-scale", str(args.time_scale),
                              "--domain-id", str(domain)], stdout=log, stderr=subprocess.STDOUT, cwd=workdir, env=env)
+    _children.append(proc)
     referee = Referee(domain, cond.name)
     episode_timeout = 120.0 / args.time_scale + 60.0
     trained = 0
@@ -239,6 +240,22 @@ def claim_domains(n: int) -> list[int]:
                      f"are free and this run needs {n}; wait for the other experiments or pass --domain-id")
 
 
+_children: list = []   # the bringup processes, for a clean stop on SIGTERM
+
+
+def _stop_children_and_exit(signum, frame):
+    """SIGTERM: stop every graph (SIGINT, as Ctrl-C would), then exit; orphaned nodes would run on."""
+    for proc in _children:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in _children:
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    os._exit(128 + signum)
+
+
 def ensure_sim_policy(args) -> Path:
     if args.policy:
         path = Path(args.policy)
@@ -266,6 +283,9 @@ def main(argv=None) -> int:
     ap.add_argument("--zero-shot-episodes", type=int, default=200)
     ap.add_argument("--time-scale", type=float, default=4.0, help="robot speed-up (the data path stays real)")
     ap.add_argument("--camera-rate", type=float, default=15.0)
+    ap.add_argument("--fine-tune-lr", type=float, default=1e-4,
+                    help="learning rate when fine-tuning the simulator's weights (from scratch: the preset's)")
+    ap.add_argument("--updates-per-move", type=int, default=4, help="gradient steps per real move")
     ap.add_argument("--conditions", nargs="+", default=["zero-shot", "fine-tuned", "from-scratch"])
     ap.add_argument("--arena", help="a variant of config/arena.yaml to run the physical world with")
     ap.add_argument("--bridge-aim", choices=["heading", "cell_centre"],
@@ -277,16 +297,18 @@ def main(argv=None) -> int:
                     help="ROS domain of the first condition, the next ones counting up (default: free ones of 91..101)")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
+    signal.signal(signal.SIGTERM, _stop_children_and_exit)
     policy = ensure_sim_policy(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     workdir = Path(tempfile.mkdtemp(prefix="gridnav-transfer-"))
-    learn = dict(mode="train", run_dir=str(workdir), checkpoint_every=args.test_every, updates_per_move=8,
-                 learning_starts=100, batch_size=64)
+    learn = dict(mode="train", run_dir=str(workdir), checkpoint_every=args.test_every,
+                 updates_per_move=args.updates_per_move, learning_starts=100, batch_size=64)
     conditions = {
         "zero-shot": Condition("zero-shot", dict(mode="infer", policy=str(policy)),
                                [("test", args.zero_shot_episodes)], seed=101),
         "fine-tuned": Condition("fine-tuned", dict(learn, policy=str(policy), run_dir=str(workdir / "fine-tuned"),
+                                                   lr=args.fine_tune_lr,
                                                    epsilon_start=0.1, epsilon_end=0.02,
                                                    epsilon_decay_episodes=args.episodes // 2),
                                 schedule_for(args.episodes, args.test_every, args.test_episodes), seed=202),
