@@ -29,6 +29,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 
+from gridnav_sim.rosutil import call_service
+
 BIN = Path(sys.executable).parent
 _counter = itertools.count()
 
@@ -219,15 +221,7 @@ class Probe:
     def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
         client = self.node.create_client(srv_type, name)
         try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {name} not available within {timeout}s")
-            future = client.call_async(request or srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {name} did not answer within {timeout}s")
-                time.sleep(0.01)
-            return future.result()
+            return call_service(client, request or srv_type.Request(), timeout)
         finally:
             self.node.destroy_client(client)
 

@@ -5,6 +5,8 @@ worlds agree, the planner is optimal, and layouts are solvable under the rule th
 played with.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from gridnav_sim.model import GridSpec
 from gridnav_sim.planner import UnsolvableLayout, cost_to_goal, plan
 from gridnav_sim.vector import VectorGridWorld
 from gridnav_sim.world import GridWorld
+from test_sim_planner import brute_force   # the same exhaustive search, under the spec's rule
 
 STRICT = GridSpec.from_config(diagonal_past_obstacle="collide")
 PAPER = GridSpec.from_config()
@@ -82,28 +85,9 @@ def test_vector_equals_single_under_the_corner_rule():
     assert corner_hits > 20   # the rule was exercised, not just the paper's collisions
 
 
-def brute_force(spec, start, obstacles):
-    best, blocked = [np.inf], set(obstacles)
-
-    def walk(cell, cost, seen):
-        if cost >= best[0]:
-            return
-        if spec.is_goal(cell):
-            best[0] = cost
-            return
-        for a, (dr, dc) in enumerate(spec.deltas.tolist()):
-            nxt = (cell[0] + dr, cell[1] + dc)
-            if (spec.inside(nxt) and nxt not in blocked and nxt not in seen
-                    and not any(c in blocked for c in spec.corner_cells(cell, a))):
-                walk(nxt, cost + spec.move_cost(a), seen | {nxt})
-    walk(start, 0.0, {start})
-    return best[0]
-
-
 def test_planner_is_optimal_under_the_rule_on_every_small_layout():
     small = GridSpec.from_config(rows=4, cols=3, random_obstacles=(1, 3), diagonal_past_obstacle="collide")
     free = [(r, c) for r in range(1, 4) for c in range(3)]
-    import itertools
     differs = 0
     for k in (1, 2, 3):
         for obstacles in itertools.combinations(free, k):

@@ -13,7 +13,8 @@ SMALL = GridSpec.from_config(rows=4, cols=3, random_obstacles=(1, 4))
 
 
 def brute_force(spec, start, obstacles):
-    """Cheapest cost over every simple path from start to the goal line (exhaustive DFS)."""
+    """Cheapest cost over every simple path from start to the goal line (exhaustive DFS), under
+    the spec's diagonal rule (with ``collide``, a diagonal beside an obstacle is no path)."""
     best = [np.inf]
     blocked = set(obstacles)
 
@@ -25,7 +26,8 @@ def brute_force(spec, start, obstacles):
             return
         for a, (dr, dc) in enumerate(spec.deltas.tolist()):
             nxt = (cell[0] + dr, cell[1] + dc)
-            if spec.inside(nxt) and nxt not in blocked and nxt not in seen:
+            if (spec.inside(nxt) and nxt not in blocked and nxt not in seen
+                    and not any(c in blocked for c in spec.corner_cells(cell, a))):
                 walk(nxt, cost + spec.move_cost(a), seen | {nxt})
 
     walk(start, 0.0, {start})

@@ -106,15 +106,8 @@ class Referee:
             self.cond.notify_all()
 
     def call(self, client, request, timeout=30.0):
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise TimeoutError(f"service {client.srv_name} not available within {timeout} s")
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"service {client.srv_name} did not answer within {timeout} s")
-            time.sleep(0.01)
-        return future.result()
+        from gridnav_sim.rosutil import call_service
+        return call_service(client, request, timeout)
 
     def set_learning(self, on: bool) -> None:
         self.call(self.learning_client, self.SetBool.Request(data=on))

@@ -6,6 +6,7 @@ This module imports rclpy; the pure cores never import it.
 from __future__ import annotations
 
 import sys
+import time
 from types import SimpleNamespace
 from typing import Any, Callable, Mapping
 
@@ -31,6 +32,22 @@ def state_layout(rows: int, cols: int) -> MultiArrayLayout:
 
 class ParameterError(ValueError):
     """An unknown parameter, or a value of the wrong type."""
+
+
+def call_service(client, request, timeout: float):
+    """Call a service from a thread other than the one spinning the client's node.
+
+    TimeoutError names the service when it is not there or does not answer in ``timeout`` s.
+    """
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {client.srv_name} not available within {timeout} s")
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"service {client.srv_name} did not answer within {timeout} s")
+        time.sleep(0.01)
+    return future.result()
 
 
 def declare_parameters(node: Node, yaml_file: str, descriptions: Mapping[str, str],
