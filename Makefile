@@ -6,8 +6,11 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-PKGS   := gridnav_sim gridnav_perception gridnav_agent gridnav_firebird
-SETUPS := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/package.xml)
+# The ground first, the roof last: gridnav_bringup's `bringup` wrapper in .venv/bin must be the
+# one pip writes last (gridnav_sim keeps an old `bringup` that says where it went).
+PKGS   := gridnav_core gridnav_firebird gridnav_sim gridnav_perception gridnav_agent
+ROOF   := gridnav_bringup
+SETUPS := $(foreach p,$(PKGS) $(ROOF),src/$(p)/setup.py src/$(p)/package.xml)
 STAMP  := $(VENV)/.gridnav-installed
 
 .PHONY: run test bench setup clean
@@ -19,13 +22,14 @@ $(STAMP): requirements.txt $(SETUPS) tools/ros2_lite/pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PKGS),-e src/$(p))
+	$(PY) -m pip install --quiet --no-deps --force-reinstall -e src/$(ROOF)
 	# A small `ros2` (run, topic list/echo/hz, node list) only where no real
 	# ros2cli is importable; it defers to a real one at run time (docs/ros2_cli.md).
 	$(PY) -c "import ros2cli" 2>/dev/null || $(PY) -m pip install --quiet --no-deps -e tools/ros2_lite
 	touch $@
 
 run: $(STAMP)
-	$(PY) -m gridnav_agent.quickstart
+	$(PY) -m gridnav_bringup.quickstart
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -30,7 +30,7 @@ import torch
 
 from gridnav_agent.evaluate import TEST_SEED_OFFSET, evaluate
 from gridnav_agent.trainer import RunSettings, Trainer
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 
 SCENARIO, OBSTACLES, SEED = "dynamic-dynamic", "random", 0
 OUT = fragment.FOLDER

@@ -6,7 +6,7 @@ The real perception, agent and Firebird bridge run as processes; this script is 
 camera and the robot. It publishes /camera/image_raw at 30 Hz and holds the slave end
 of a pseudo-terminal that the bridge writes its motor bytes to. While a move is under
 way its frames show no robot (perception publishes nothing for them); once the bridge
-reports the move done and the agent's settle time has passed, the robot appears. The
+reports the move done and the agent's state delay has passed, the robot appears. The
 first such frame is the one the agent acts on, so each sample is unambiguous: from
 the moment that frame is published to the moment the move's first motor byte is read
 from the pseudo-terminal. Writes docs/bench/loop_latency.md.
@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -28,21 +26,17 @@ import fragment
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from std_msgs.msg import UInt8, UInt8MultiArray, UInt32
 
-from gridnav_agent.transfer import claim_domains
-from gridnav_sim import config, image_codec
-from gridnav_sim.model import GridSpec
+from gridnav_bringup import supervise
+from gridnav_core import config, image as image_codec, interfaces as ifc
+from gridnav_core.gridworld import GridSpec
+from gridnav_core.node import new_context
 from gridnav_sim.render import ArenaRenderer, RenderStyle
 
-BIN = Path(sys.executable).parent
 GOAL_P95_MS = 15.0
 RATE = 30.0
 MOTION_BYTES = {b"8", b"2", b"4", b"6"}
-IMAGE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def make_policy(folder: Path) -> Path:
@@ -94,36 +88,37 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
             frames[p, i] = renderer.render_cell(cell, 0.0, [(2, 2)])[:, :, ::-1].copy()
     msgs = {k: image_codec.fill(Image(), v, "bgr8") for k, v in frames.items()}
     serial = SerialEnd()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    settle = float(config.ros_parameters("agent_node.yaml", "agent")["settle_time"])
+    env = supervise.ros_env(domain)
+    delay = float(config.ros_parameters("agent_node.yaml", "agent")["state_delay"])
     logdir = os.environ.get("LOOP_LATENCY_LOGS")   # a folder to keep the nodes' output in, for diagnosis
-    def out(name):
-        return open(Path(logdir) / f"{name}-{width}x{height}.log", "w") if logdir else subprocess.DEVNULL
+    logs = {name: (Path(logdir) if logdir else Path(tempfile.mkdtemp())) / f"{name}-{width}x{height}.log"
+            for name in ("perception", "agent", "firebird_bridge")}
     procs = [
-        subprocess.Popen([str(BIN / "perception"), "--ros-args", "-p", f"image_width:={width}",
-                          "-p", f"image_height:={height}",
-                          "-p", f"arena_corners:=[0.0,0.0,{width}.0,0.0,{width}.0,{height}.0,0.0,{height}.0]"],
-                         env=env, stdout=out("perception"), stderr=subprocess.STDOUT),
-        subprocess.Popen([str(BIN / "agent"), "--ros-args", "-p", f"policy:={policy}"],
-                         env=env, stdout=out("agent"), stderr=subprocess.STDOUT),
-        subprocess.Popen([str(BIN / "firebird_bridge"), "--ros-args", "-p", f"port:={serial.path}",
-                          "-p", "turn_time_per_45deg:=0.02", "-p", "drive_time_per_cell:=0.03",
-                          "-p", "settle_time:=0.0", "-p", "min_turn_time:=0.0", "-p", "cmd_timeout:=30.0"],
-                         env=env, stdout=out("firebird_bridge"), stderr=subprocess.STDOUT),
+        supervise.Process([supervise.find_executable("perception"), "--ros-args", "-p", f"image_width:={width}",
+                           "-p", f"image_height:={height}",
+                           "-p", f"arena_corners:=[0.0,0.0,{width}.0,0.0,{width}.0,{height}.0,0.0,{height}.0]"],
+                          env=env, log_path=logs["perception"]),
+        supervise.Process([supervise.find_executable("agent"), "--ros-args", "-p", f"policy:={policy}"],
+                          env=env, log_path=logs["agent"]),
+        supervise.Process([supervise.find_executable("firebird_bridge"), "--ros-args", "-p", f"port:={serial.path}",
+                           "-p", "turn_time_per_45deg:=0.02", "-p", "drive_time_per_cell:=0.03",
+                           "-p", "pause_after_turn:=0.0", "-p", "min_turn_time:=0.0", "-p", "cmd_timeout:=30.0"],
+                          env=env, log_path=logs["firebird_bridge"]),
     ]
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    ctx = new_context(domain)
     node = rclpy.create_node("loop_latency_camera", context=ctx)
-    pub = node.create_publisher(Image, "/camera/image_raw", IMAGE_QOS)
+    pub = node.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
     done = {"count": None, "at": 0.0}
 
     def on_done(msg):
         if msg.data != done["count"]:
             done["count"], done["at"] = msg.data, time.perf_counter()
-    node.create_subscription(UInt32, "/move_done", on_done, LATCHED)
-    arrivals = {"/grid_state": [], "/action": []}   # when this process heard each hop, for the breakdown
-    node.create_subscription(UInt8MultiArray, "/grid_state", lambda m: arrivals["/grid_state"].append(time.perf_counter()), 10)
-    node.create_subscription(UInt8, "/action", lambda m: arrivals["/action"].append(time.perf_counter()), 10)
+    node.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, on_done, ifc.MOVE_DONE.sub_qos())
+    arrivals = {"grid_state": [], "action": []}   # when this process heard each hop, for the breakdown
+    node.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name,
+                             lambda m: arrivals["grid_state"].append(time.perf_counter()), ifc.GRID_STATE.sub_qos())
+    node.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name,
+                             lambda m: arrivals["action"].append(time.perf_counter()), ifc.ACTION.sub_qos())
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     def spin():
@@ -146,8 +141,8 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
                 t_byte = serial.first_motion_byte_after(shown_at)
                 if t_byte is not None:
                     latencies.append(t_byte - shown_at)
-                    t_state = next((t for t in arrivals["/grid_state"] if t >= shown_at), t_byte)
-                    t_action = next((t for t in arrivals["/action"] if t >= shown_at), t_byte)
+                    t_state = next((t for t in arrivals["grid_state"] if t >= shown_at), t_byte)
+                    t_action = next((t for t in arrivals["action"] if t >= shown_at), t_byte)
                     hops.append((t_state - shown_at, t_action - t_state, t_byte - t_action))
                     shown_at = None
                     move += 1
@@ -155,7 +150,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
                     late += 1
                     shown_at, seen_count, pair = None, None, 1 - pair
             ready = (done["count"] is not None and done["count"] != seen_count
-                     and now - done["at"] > settle + 0.04)
+                     and now - done["at"] > delay + 0.04)
             key = (pair, move % 2) if (ready or shown_at is not None) else "none"
             msg = msgs[key]
             stamp = time.time()
@@ -170,12 +165,10 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
             time.sleep(max(0.0, next_tick - time.perf_counter()))
     finally:
         for p in procs:
-            p.send_signal(2)
+            p.interrupt()
         for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+            p.stop(10.0)
+            p.finish_output()
         rclpy.try_shutdown(context=ctx)
     if len(latencies) <= 5:
         raise SystemExit(f"loop_latency: only {len(latencies)} moves at {width}x{height} in the time allowed; "
@@ -195,7 +188,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         policy = make_policy(Path(tmp))
         results = []
-        domain = claim_domains(1)[0]   # a tools' domain (not the tests'), held against other experiments
+        domain = supervise.claim_domain().domain   # a tools' domain (not the tests'), held against other experiments
         for size in args.sizes:
             w, h = (int(x) for x in size.split("x"))
             res = run((w, h), args.samples, policy, domain)

@@ -26,7 +26,7 @@ import numpy as np
 
 from gridnav_perception.extractor import GridExtractor
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer
 
 GOAL_FPS = 700.0

@@ -15,7 +15,7 @@ import time
 import fragment
 import numpy as np
 
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.vector import VectorGridWorld
 from gridnav_sim.world import GridWorld
 

@@ -12,10 +12,10 @@ every milestone.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 
-from gridnav_agent.trainer import RunSettings, Trainer, preset_config
+from gridnav_agent.presets import Preset, preset_mapping
+from gridnav_agent.trainer import RunSettings, Trainer
 
 
 def main() -> int:
@@ -29,7 +29,7 @@ def main() -> int:
     ap.add_argument("--test", type=int, default=1000, help="test episodes per milestone")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=JSON")
     a = ap.parse_args()
-    preset = copy.deepcopy(preset_config(a.preset))
+    preset = preset_mapping(a.preset)
     for item in a.set:
         key, value = item.split("=", 1)
         *path, last = key.split(".")
@@ -39,6 +39,7 @@ def main() -> int:
         if last not in target:
             ap.error(f"preset {a.preset!r} has no {key!r}")
         target[last] = json.loads(value)
+    preset = Preset.from_mapping(a.preset, preset)
     obstacles = a.obstacles if a.obstacles == "random" else int(a.obstacles)
     milestones = tuple(int(x) for x in a.eval.split(",") if int(x) <= a.episodes)
     t = Trainer(RunSettings(scenario=a.scenario, obstacles=obstacles, episodes=a.episodes, preset=a.preset,

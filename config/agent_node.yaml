@@ -7,7 +7,7 @@
     run_dir: runs/online      # train mode: checkpoints/ and policy.pt go here
     state_timeout: 0.5        # s: a grid state older than this is never acted on
     move_timeout: 15.0        # s: give up waiting for /move_done after this long (e.g. the port dropped)
-    settle_time: 0.1          # s: a state published sooner after /move_done may show the robot still moving
+    state_delay: 0.1          # s: a state published sooner after /move_done may show the robot still moving
                               # (a camera frame period plus the image pipeline; /grid_state has no time stamp)
     # train mode only:
     epsilon_start: 0.1        # exploration at the first real episode

@@ -1,14 +1,15 @@
-# gridnav_sim's continuous arena: the robot (robot.py), the arena's geometry
-# and episode rules (arena.py) and the overhead camera (camera.py).
+# gridnav_sim's physical arena model (gridnav_sim/physical/): the robot
+# (robot.py), the arena's geometry and episode rules (arena.py) and the
+# overhead camera (camera.py).
 #
-# Two worlds. `ideal` is the grid world in continuous form: no noise, a drive
+# Two worlds. `grid` is the grid world in continuous form: no noise, a drive
 # of the bridge's drive_time_per_cell moves exactly one cell, a spin of
 # turn_time_per_45deg turns exactly 45 degrees, and the camera adds nothing.
 # `physical` is deliberately unlike the grid world: the robot's motors differ,
 # its wheels slip, its turns over- and undershoot, commands arrive late, the
 # motors take time to spin up, its round footprint scrapes obstacle corners,
-# and the camera is noisy. The sim node's `world` parameter picks one
-# (grid -> ideal, physical -> physical). See docs/sim.md.
+# and the camera is noisy. The sim node's `world` parameter picks one. See
+# docs/sim.md.
 #
 # Units are in every name: _m metres, _s seconds, _deg degrees, _px pixels,
 # _cells cell widths; plain fractions are dimensionless (1 = 100 %).
@@ -51,7 +52,7 @@ arena:
   contact_nudge_cells: 0.3
 
   # Episode rules of each world.
-  ideal:
+  grid:
     # How obstacles are hit. cell: the robot's centre enters an obstacle
     # cell (the grid world's rule: only the destination cell of a move
     # matters). footprint: the robot's disc touches an obstacle block.
@@ -78,7 +79,7 @@ arena:
 
 motion:
   # How the robot's motion departs from the data sheet (robot.MotionNoise).
-  ideal:
+  grid:
     battery_speed_sd: 0.0
     speed_mismatch_sd: 0.0
     slip_mean: 0.0
@@ -116,7 +117,7 @@ motion:
 
 camera:
   # The overhead camera's departures from a rendered frame (camera.CameraNoise).
-  ideal:
+  grid:
     noise_sigma: 0.0
     blur_sigma_px: 0.0
     brightness_sd: 0.0

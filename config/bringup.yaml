@@ -44,5 +44,5 @@ nodes:
     modes: [serial]
     parameters:
       port: "{serial_port}"
-    time_scaled: [turn_time_per_45deg, drive_time_per_cell, settle_time, min_turn_time]
+    time_scaled: [turn_time_per_45deg, drive_time_per_cell, pause_after_turn, min_turn_time]
     defaults_file: firebird.yaml

@@ -3,8 +3,8 @@
 # The robot runs NEX Robotics' stock serial firmware: 9600 baud 8N1, one ASCII
 # byte per motor command, every byte echoed back. See docs/firebird.md.
 #
-# The byte_* entries are also read by the robot-side firmware emulator of the
-# simulator (gridnav_sim.firebird_emulator), so the bridge and the emulated
+# The byte_* entries are also read by the robot-side firmware emulator
+# (gridnav_firebird.emulator, which the sim runs), so the bridge and the emulated
 # robot always agree: this file is the one source of truth for the byte map.
 #
 # On the command line, quote the bytes so ROS reads a string, not a number:
@@ -45,7 +45,7 @@
     drive_time_per_cell: 1.248
     # Pause (s, stopped) between the turn and the drive, so the drive starts from
     # rest and the spin's momentum does not bend it. 0 drives straight on.
-    settle_time: 0.2
+    pause_after_turn: 0.2
     # Turns shorter than this (s) are skipped: the geared motors hardly move on a
     # shorter pulse, so the small heading error is left as it is.
     min_turn_time: 0.05

@@ -1,18 +1,20 @@
 # gridnav: the paper's model, one source of truth.
 #
 # Every number of "Model based path planning using Q-Learning" (Sharma et al.)
-# that the code uses is read from this file; the section of the paper each
-# value comes from is given beside it. Code never repeats these constants.
+# that the code uses is read from this file (gridnav_core.gridworld.GridSpec and
+# gridnav_sim.render.RenderStyle read it); the section of the paper each value
+# comes from is given beside it. What the names mean (a heading's direction,
+# what each scenario keeps fixed, that row 0 is the end line) is defined once,
+# in gridnav_core/gridworld.py; docs/gridworld.md explains it.
 
 arena:
   # Section III.B: the overhead image is divided into 80 cells (Fig. 1).
   rows: 8
   cols: 10
-  # Row 0 is the end line of the driving arena (section III.A, "Goal"):
-  # every cell of this row carries the goal bit.
-  goal_row: 0
   # Section III.B: 3 bits per cell, "bit 1 agent, bit 2 goal, bit 3 obstacle".
-  # Feature 3*i + b of the 240-long state, with i = r*cols + c.
+  # Feature 3*i + b of the 240-long state, with i = r*cols + c, b the position
+  # of the bit in this list. Every cell of row 0, the end line (section III.A,
+  # "Goal"), carries the goal bit.
   bits: [agent, goal, obstacle]
 
 actions:
@@ -40,10 +42,10 @@ episode:
   max_steps: 50
 
 scenarios:
-  # Tables II-IV.
-  names: [fixed-fixed, fixed-dynamic, dynamic-dynamic]
-  # Obstacle counts of the tables' columns; "random" is the last column of
-  # Table IV: a count drawn uniformly from [min, max] for every layout.
+  # Tables II-IV: fixed-fixed, fixed-dynamic, dynamic-dynamic (obstacles-start:
+  # what stays the same from one episode to the next). Obstacle counts of the
+  # tables' columns; "random" is the last column of Table IV: a count drawn
+  # uniformly from [min, max] for every layout.
   obstacle_counts: [2, 4, 6, 8]
   random_obstacles: {min: 1, max: 8}
   # Layouts are drawn ahead of time in chunks of this many (speed only: each

@@ -2,14 +2,16 @@
 
 import pytest
 
-from launch_harness import Probe, kill_leftovers, unique_domain_id
+from launch_harness import Probe, kill_leftovers, release_domains, unique_domain_id
 
 
 @pytest.fixture(autouse=True)
 def no_leftover_processes():
-    """Whatever a test started as a NodeProcess is gone after it, passed or failed."""
+    """Whatever a test started as a NodeProcess is gone after it, passed or failed, and the
+    ROS domains it claimed are free again."""
     yield
     kill_leftovers()
+    release_domains()
 
 
 @pytest.fixture

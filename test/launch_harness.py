@@ -1,7 +1,11 @@
 """launch_test-style tools without ``launch``: nodes as subprocesses, a probe node.
 
-- :func:`unique_domain_id` gives each test its own ``ROS_DOMAIN_ID``, so
-  parallel or leftover graphs never see each other.
+Processes are started, claimed domains held and leftovers killed by the same
+supervision module bringup uses (:mod:`gridnav_bringup.supervise`):
+
+- :func:`unique_domain_id` claims a ``ROS_DOMAIN_ID`` of 1..90 with a file lock
+  for the test, so parallel or leftover graphs never see each other
+  (91..101 are left to gridnav's experiment tools, e.g. ``transfer``).
 - :class:`NodeProcess` starts a node's installed executable (what ``ros2 run``
   would start), logs its output to a file, and on :meth:`NodeProcess.stop`
   sends SIGINT and asserts a clean exit within a deadline.
@@ -12,12 +16,8 @@
 from __future__ import annotations
 
 import collections
-import itertools
 import os
 import re
-import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -25,29 +25,32 @@ from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 
-from gridnav_sim.rosutil import call_service
+from gridnav_bringup import supervise
+from gridnav_core import interfaces as ifc
+from gridnav_core.node import call_service, new_context
 
-BIN = Path(sys.executable).parent
-_counter = itertools.count()
+BIN = supervise.BIN
+_claims: list[supervise.DomainClaim] = []
 
 
 def unique_domain_id() -> int:
-    """A ROS domain id in 1..90 unlikely to be in use by another test run on this machine
-    (91..101 are left to gridnav's experiment tools, e.g. ``transfer``)."""
-    return 1 + (os.getpid() * 7 + next(_counter) * 13) % 90
+    """A ROS domain of 1..90 that no other process of this machine holds, held until the test ends."""
+    start = 1 + (os.getpid() * 7 + len(_claims) * 13) % 90   # spread concurrent runs over the band
+    claim = supervise.claim_domain(supervise.TEST_DOMAINS, start=start)
+    _claims.append(claim)
+    return claim.domain
+
+
+def release_domains() -> None:
+    while _claims:
+        _claims.pop().release()
 
 
 def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0",
-               RCUTILS_COLORIZED_OUTPUT="0")
-    env.update(extra)
-    return env
+    return supervise.ros_env(domain_id, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **extra)
 
 
 def executable(name: str) -> str:
@@ -57,13 +60,11 @@ def executable(name: str) -> str:
     return str(path)
 
 
-_started: list["NodeProcess"] = []
-
-
 def kill_leftovers() -> None:
-    """Kill every NodeProcess still running (a test that failed before stopping its nodes)."""
-    while _started:
-        _started.pop().kill()
+    """Kill every process a test started and did not stop, and whatever those started."""
+    for proc in supervise.running():
+        proc.kill()
+        proc.finish_output()
 
 
 class NodeProcess:
@@ -76,13 +77,14 @@ class NodeProcess:
             argv += ["--ros-args"] + [x for k, v in params.items() for x in ("-p", f"{k}:={_param(v)}")]
         self.argv = argv
         self.name = exe
-        self._log = tempfile.NamedTemporaryFile(prefix=f"{exe}-", suffix=".log", delete=False)
-        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=ros_env(domain_id, **(env or {})), cwd=cwd, start_new_session=True)
-        _started.append(self)
+        log = tempfile.NamedTemporaryFile(prefix=f"{exe}-", suffix=".log", delete=False)
+        log.close()
+        self.process = supervise.Process(argv, name=exe, env=ros_env(domain_id, **(env or {})), cwd=cwd,
+                                         log_path=log.name)
+        self.proc = self.process.proc
 
     def output(self) -> str:
-        return Path(self._log.name).read_text(errors="replace")
+        return self.process.output()
 
     def wait_for_output(self, pattern: str, timeout: float = 20.0) -> re.Match:
         deadline = time.monotonic() + timeout
@@ -91,37 +93,34 @@ class NodeProcess:
             if match:
                 return match
             if self.proc.poll() is not None:
+                match = re.search(pattern, self.output())   # what it printed on its way out
+                if match:
+                    return match
                 break
             time.sleep(0.05)
         raise AssertionError(f"{self.name} did not print /{pattern}/ within {timeout}s "
                              f"(exit {self.proc.poll()}); output:\n{self.output()[-3000:]}")
 
     def alive(self) -> bool:
-        return self.proc.poll() is None
+        return self.process.alive()
 
     def stop(self, timeout: float = 15.0, expect: int | None = 0) -> int:
         """SIGINT, as Ctrl-C; asserts the exit status ``expect`` within ``timeout``."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        if self.alive():
+            self.process.interrupt()
+            if self.process.wait(timeout) is None:
+                self.process.kill()
                 raise AssertionError(f"{self.name} ignored SIGINT for {timeout}s; output:\n{self.output()[-3000:]}")
         rc = self.proc.returncode
+        self.process.finish_output()
         if expect is not None and rc != expect:
             raise AssertionError(f"{self.name} exited {rc}, expected {expect}; output:\n{self.output()[-3000:]}")
         return rc
 
     def kill(self) -> None:
-        """Kill the process and any it started (bringup's children share its process group)."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            self.proc.wait()
+        """Kill the process and everything it started."""
+        self.process.kill()
+        self.process.finish_output()
 
     def __enter__(self):
         return self
@@ -142,8 +141,7 @@ class Probe:
     """The test's own node: subscribe, publish, call services, all with deadlines."""
 
     def __init__(self, domain_id: int, name: str = "probe"):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        self.context = new_context(domain_id)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -162,8 +160,16 @@ class Probe:
                     return
                 raise
 
-    def subscribe(self, topic: str, msg_type, qos: QoSProfile | int = 10, keep: int = 10000):
-        """Record every message of ``topic`` (with its arrival time)."""
+    def subscribe(self, topic: "str | ifc.Topic", msg_type=None, qos: QoSProfile | int | None = None,
+                  keep: int = 10000, namespace: str = ""):
+        """Record every message of ``topic`` (with its arrival time).
+
+        A topic of the gridnav contract (``ifc.GRID_STATE``) brings its type and reader QoS; it is
+        recorded under its full name (``/grid_state``, or under ``namespace``).
+        """
+        if isinstance(topic, ifc.Topic):
+            msg_type, qos, topic = msg_type or topic.msg_type, qos or topic.sub_qos(), topic.absolute(namespace)
+        qos = 10 if qos is None else qos
         queue = collections.deque(maxlen=keep)
         with self._lock:
             self._messages[topic] = queue
@@ -208,8 +214,12 @@ class Probe:
                 self._new.wait(left)
             return [m for _, m in self._messages[topic]]
 
-    def publisher(self, topic: str, msg_type, qos: QoSProfile | int = 10):
-        return self.node.create_publisher(msg_type, topic, qos)
+    def publisher(self, topic: "str | ifc.Topic", msg_type=None, qos: QoSProfile | int | None = None,
+                  namespace: str = ""):
+        """A publisher; a topic of the gridnav contract brings its type and QoS."""
+        if isinstance(topic, ifc.Topic):
+            msg_type, qos, topic = msg_type or topic.msg_type, qos or topic.pub_qos(), topic.absolute(namespace)
+        return self.node.create_publisher(msg_type, topic, 10 if qos is None else qos)
 
     def wait_for_subscriber(self, publisher, timeout: float = 10.0) -> None:
         deadline = time.monotonic() + timeout
@@ -218,7 +228,10 @@ class Probe:
                 raise TimeoutError(f"nobody subscribed to {publisher.topic_name} within {timeout}s")
             time.sleep(0.02)
 
-    def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
+    def call(self, srv_type, name: str | None = None, request=None, timeout: float = 10.0, namespace: str = ""):
+        """Call a service; ``srv_type`` may be a service of the gridnav contract (``ifc.RESET``)."""
+        if isinstance(srv_type, ifc.Service):
+            srv_type, name = srv_type.srv_type, srv_type.absolute(namespace)
         client = self.node.create_client(srv_type, name)
         try:
             return call_service(client, request or srv_type.Request(), timeout)

@@ -11,35 +11,38 @@ from gridnav_agent.learner import DQNLearner, LearnerSettings, linear_schedule, 
 from gridnav_agent.networks import EgoMLPQNet, MLPQNet, build_network
 from gridnav_agent.policy import load_policy
 from gridnav_agent.replay import Batch, ReplayBuffer
-from gridnav_agent.trainer import RunSettings, Trainer, preset_config
-from gridnav_sim.model import GridSpec
+from gridnav_agent.presets import NetworkSpec, load_preset
+from gridnav_agent.trainer import RunSettings, Trainer
+from gridnav_core.gridworld import GridSpec
 
 SPEC = GridSpec.from_config()
 torch.set_num_threads(1)
 
 
 def test_paper_preset_is_the_papers_network():
-    p = preset_config("paper")
-    net = build_network(p["network"], SPEC)
+    p = load_preset("paper")
+    net = build_network(p.network, SPEC)
     assert isinstance(net, MLPQNet)
     linears = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
     assert [(m.in_features, m.out_features) for m in linears] == [(240, 164), (164, 150), (150, 8)]
     assert [m.p for m in net.modules() if isinstance(m, torch.nn.Dropout)] == [0.2, 0.2]
     assert sum(isinstance(m, torch.nn.ReLU) for m in net.modules()) == 2
-    assert (p["optimizer"], p["loss"]) == ("rmsprop", "mse")
+    assert (p.optimizer, p.loss) == ("rmsprop", "mse")
     assert net(torch.zeros(5, 240)).shape == (5, 8)
 
 
 def test_fast_preset_keeps_240_inputs_and_8_outputs():
-    net = build_network(preset_config("fast")["network"], SPEC)
+    net = build_network(load_preset("fast").network, SPEC)
     assert net(torch.zeros(3, 240).index_fill_(1, torch.tensor([0]), 1.0)).shape == (3, 8)
+    with pytest.raises(ValueError, match="type must be one of mlp, ego_mlp, grid_conv"):
+        NetworkSpec.from_mapping({"type": "transformer"})
     with pytest.raises(ValueError, match="unknown network type"):
-        build_network({"type": "transformer"}, SPEC)
+        build_network(NetworkSpec(type="transformer"), SPEC)
 
 
 def test_agent_centred_view_is_translation_invariant():
     """An obstacle straight ahead looks the same to the net wherever the agent is."""
-    net = EgoMLPQNet(SPEC.rows, SPEC.cols, 8, [16])
+    net = EgoMLPQNet(SPEC, [16])
     states = torch.tensor(np.stack([SPEC.encode((5, 5), [(4, 5)]), SPEC.encode((3, 2), [(2, 2)])]))
     view = net.agent_view(states)
     assert view.shape == (2, 3, 15, 19)
@@ -100,15 +103,16 @@ def test_epsilon_decreases_linearly_then_stays():
     assert linear_schedule(1.0, 0.1, 100, 100) == pytest.approx(0.1)
     assert linear_schedule(1.0, 0.1, 100, 1e6) == pytest.approx(0.1)
     t = Trainer(RunSettings(episodes=1000, preset="paper", eval_every=0, tensorboard=False))
-    start, end, frac = (preset_config("paper")["epsilon"][k] for k in ("start", "end", "decay_fraction"))
+    eps = load_preset("paper").epsilon
+    start, end, frac = eps.start, eps.end, eps.decay_fraction
     t.episodes = int(500 * frac)
     assert t.epsilon == pytest.approx(start + (end - start) * 0.5)
 
 
 def test_target_network_syncs_on_schedule():
-    p = preset_config("paper")
-    settings = LearnerSettings.from_preset({**p, "target_update": 3})
-    learner = DQNLearner(build_network(p["network"], SPEC), settings)
+    p = load_preset("paper")
+    settings = LearnerSettings.from_preset(p.replace(target_update=3))
+    learner = DQNLearner(build_network(p.network, SPEC), settings)
     buf = ReplayBuffer(100, 240, seed=0)
     o = np.zeros((50, 240), np.uint8)
     o[:, 0] = 1

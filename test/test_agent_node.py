@@ -6,18 +6,17 @@ import time
 
 import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import MultiArrayDimension, String, UInt8, UInt8MultiArray, UInt32
 from std_srvs.srv import SetBool
 
 from gridnav_agent.policy import load_policy
+from gridnav_core import interfaces as ifc
 from gridnav_agent.trainer import RunSettings, Trainer
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from launch_harness import NodeProcess, executable, ros_env
 
 pytestmark = pytest.mark.ros
 SPEC = GridSpec.from_config()
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @pytest.fixture(scope="module")
@@ -44,10 +43,10 @@ class Robot:
 
     def __init__(self, probe):
         self.probe = probe
-        self.states = probe.publisher("/grid_state", UInt8MultiArray)
-        self.done = probe.publisher("/move_done", UInt32, LATCHED)
-        probe.subscribe("/action", UInt8)
-        probe.subscribe("/agent/episode", String)
+        self.states = probe.publisher(ifc.GRID_STATE)
+        self.done = probe.publisher(ifc.MOVE_DONE)
+        probe.subscribe(ifc.ACTION)
+        probe.subscribe(ifc.AGENT_EPISODE)
         self.count = 0
         self.done.publish(UInt32(data=0))
 
@@ -129,7 +128,7 @@ def test_train_mode_learns_from_real_transitions_and_checkpoints(domain_id, prob
         time.sleep(0.1)
     meta = load_policy(run_dir / "policy.pt").metadata
     assert meta["online"]["real_episodes"] == 1 and meta["online"]["started_from"] == str(policy_file)
-    reply = probe.call(SetBool, "/agent/set_learning", SetBool.Request(data=False))
+    reply = probe.call(ifc.SET_LEARNING, request=SetBool.Request(data=False))
     assert reply.success and "greedy" in reply.message
     node.stop()
 

@@ -6,8 +6,8 @@ import pytest
 from gridnav_agent.learner import DQNLearner, LearnerSettings
 from gridnav_agent.networks import build_network
 from gridnav_agent.online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
-from gridnav_agent.trainer import preset_config
-from gridnav_sim.model import GridSpec
+from gridnav_agent.presets import load_preset
+from gridnav_core.gridworld import GridSpec
 
 SPEC = GridSpec.from_config()
 N, NE, E = 0, 1, 2
@@ -33,7 +33,7 @@ def test_gate_waits_for_the_move_and_a_fresh_state():
 
 
 def test_gate_waits_for_a_picture_of_the_robot_at_rest():
-    gate = StepGate(state_timeout=0.5, move_timeout=5.0, settle_time=0.1)
+    gate = StepGate(state_timeout=0.5, move_timeout=5.0, state_delay=0.1)
     gate.on_move_done(0, now=0.0)
     gate.sent(now=1.0)
     gate.on_move_done(1, now=2.0)
@@ -101,8 +101,8 @@ def test_charge_goal_move_matches_the_trainer():
 
 
 def test_online_learner_explores_learns_and_can_be_switched_to_greedy():
-    p = preset_config("paper")
-    learner = DQNLearner(build_network(p["network"], SPEC), LearnerSettings.from_preset(p))
+    p = load_preset("paper")
+    learner = DQNLearner(build_network(p.network, SPEC), LearnerSettings.from_preset(p))
     ol = OnlineLearner(SPEC, learner, OnlineSettings(1.0, 0.0, 10, 8, 100, 4, 3, 5, seed=0))
     t = EpisodeTracker(SPEC)
     s0, s1 = state((2, 2)), state((1, 2))

@@ -8,13 +8,14 @@ import pytest
 from std_msgs.msg import String
 
 from gridnav_agent.policy import load_policy
+from gridnav_core import interfaces as ifc
 from launch_harness import NodeProcess, executable, ros_env
 
 pytestmark = pytest.mark.ros
 
 
 def test_trainer_runs_to_its_budget_and_fills_the_run_dir(domain_id, probe, tmp_path):
-    probe.subscribe("/trainer/progress", String)
+    probe.subscribe(ifc.TRAINER_PROGRESS)
     run_dir = tmp_path / "run"
     node = NodeProcess("trainer", domain_id=domain_id, params={
         "scenario": "fixed-dynamic", "obstacles": 2, "episodes": 600, "preset": "paper",
@@ -37,7 +38,7 @@ def test_trainer_runs_to_its_budget_and_fills_the_run_dir(domain_id, probe, tmp_
 
 
 def test_ctrl_c_saves_a_checkpoint_that_resume_continues(domain_id, probe, tmp_path):
-    probe.subscribe("/trainer/progress", String)
+    probe.subscribe(ifc.TRAINER_PROGRESS)
     run_dir = tmp_path / "run"
     params = {"episodes": 100000, "preset": "paper", "run_dir": str(run_dir), "eval_every": 0,
               "progress_interval": 0.2, "tensorboard": False}

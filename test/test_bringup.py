@@ -1,4 +1,4 @@
-"""bringup as ``ros2 run gridnav_sim bringup`` starts it: the real sim, perception and Firebird
+"""bringup as ``ros2 run gridnav_bringup bringup`` starts it: the real sim, perception and Firebird
 bridge as processes, and an agent.
 
 These tests are about bringup's own work (starting, wiring, output, shutdown), so the agent
@@ -30,7 +30,7 @@ SCALE = 4.0
 def seed_with_turns(obstacles=4):
     """An episode seed whose first layout's optimal path turns (so the bridge spins, not only drives)."""
     from gridnav_sim.layouts import LayoutSampler
-    from gridnav_sim.model import GridSpec
+    from gridnav_core.gridworld import GridSpec
     from gridnav_sim.planner import plan
     spec = GridSpec.from_config()
     for seed in range(100):
@@ -153,7 +153,7 @@ def test_without_a_policy_it_says_how_to_train_one(tmp_path, domain_id):
 
 
 def test_the_newest_policy_is_found_and_options_reach_the_sim(tmp_path):
-    from gridnav_sim.bringup import load_file, parse_args, plan_graph
+    from gridnav_bringup.bringup import load_file, parse_args, plan_graph
     for name, age in (("old", 100), ("new", 10), ("middle", 50)):
         path = tmp_path / "runs" / name / "policy.pt"
         path.parent.mkdir(parents=True)
@@ -180,24 +180,23 @@ def stand_in_agent() -> int:
     or on an obstacle) until the next one starts."""
     import numpy as np
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import UInt8, UInt8MultiArray, UInt32
+    from std_msgs.msg import UInt8
 
-    from gridnav_sim.model import GridSpec, LayoutError
+    from gridnav_core import interfaces as ifc
+    from gridnav_core.gridworld import GridSpec, LayoutError
+    from gridnav_core.node import run
     from gridnav_sim.planner import plan
-    from gridnav_sim.rosutil import run
 
     spec = GridSpec.from_config()
 
     class StandIn(Node):
-        def __init__(self):
-            super().__init__("agent")
+        def __init__(self, **kwargs):
+            super().__init__("agent", **kwargs)
             self.declare_parameter("mode", "infer")
-            self.pub = self.create_publisher(UInt8, "/action", 10)
-            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(UInt8MultiArray, "/grid_state", self.on_state, 1)
-            self.create_subscription(UInt32, "/move_done", self.on_done, latched)
+            self.pub = self.create_publisher(UInt8, ifc.ACTION.name, ifc.ACTION.pub_qos())
+            self.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, self.on_state,
+                                     ifc.GRID_STATE.sub_qos())
+            self.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, self.on_done, ifc.MOVE_DONE.sub_qos())
             self.state, self.states, self.done = None, 0, None
             self.waiting = None        # (move count when sent, time sent, states seen when done)
             self.create_timer(0.02, self.tick)

@@ -14,8 +14,8 @@ import pytest
 from geometry_msgs.msg import Pose2D
 from std_msgs.msg import String, UInt8, UInt32
 
-from gridnav_firebird.bridge_node import latched_qos
-from gridnav_sim.firebird_emulator import FirmwareEmulator
+from gridnav_core import interfaces as ifc
+from gridnav_firebird.emulator import FirmwareEmulator
 from launch_harness import NodeProcess
 
 pytestmark = pytest.mark.ros
@@ -28,7 +28,7 @@ TOL = 0.15                              # s: timer and scheduling jitter allowed
 
 
 def params(port, **extra):
-    base = dict(port=str(port), turn_time_per_45deg=TURN, drive_time_per_cell=DRIVE, settle_time=SETTLE,
+    base = dict(port=str(port), turn_time_per_45deg=TURN, drive_time_per_cell=DRIVE, pause_after_turn=SETTLE,
                 min_turn_time=0.05, cmd_timeout=30.0, reconnect_period=0.3, pose_timeout=0.5)
     base.update(extra)
     return base
@@ -112,10 +112,10 @@ def assert_move(move, expected):
 
 
 def ros_setup(probe):
-    done = probe.subscribe("/move_done", UInt32, latched_qos())
-    probe.subscribe("/firebird/status", String, latched_qos())
-    action = probe.publisher("/action", UInt8)
-    pose = probe.publisher("/robot_pose", Pose2D)
+    done = probe.subscribe(ifc.MOVE_DONE)
+    probe.subscribe(ifc.FIREBIRD_STATUS)
+    action = probe.publisher(ifc.ACTION)
+    pose = probe.publisher(ifc.ROBOT_POSE)
     probe.wait_for_subscriber(action, timeout=15)
     probe.wait_for_subscriber(pose, timeout=15)
     return done, action, pose
@@ -178,7 +178,7 @@ def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
 
         # A late subscriber learns the count (transient local, depth 1): a new subscription
         # (the probe gives it a fresh queue) gets just the last value, though it came long ago.
-        probe.subscribe("/move_done", UInt32, latched_qos())
+        probe.subscribe(ifc.MOVE_DONE)
         assert [m.data for m in probe.wait_for_count("/move_done", 1, timeout=5)] == [3]
         time.sleep(0.2)
         assert [m.data for m in probe.messages("/move_done")] == [3]

@@ -5,12 +5,12 @@ import time
 import pytest
 import serial
 
+from gridnav_core import config
+from gridnav_firebird.emulator import CommandDecoder, FirmwareEmulator
 from gridnav_firebird.link import SerialLink, SerialLinkError
-from gridnav_firebird.protocol import ByteMap
-from gridnav_sim import config
-from gridnav_sim.firebird_emulator import CommandDecoder, FirmwareEmulator, load_byte_map
+from gridnav_firebird.protocol import ByteMap, ProtocolError
 
-STOCK = {"forward": b"8", "back": b"2", "left": b"4", "right": b"6", "stop": b"5"}
+STOCK = ByteMap(forward=b"8", back=b"2", left=b"4", right=b"6", stop=b"5")
 
 
 def poll_until(emulator, count, timeout=2.0):
@@ -37,35 +37,32 @@ def test_decoder_maps_stock_bytes_and_counts_the_rest():
 
 
 def test_decoder_takes_another_firmwares_map():
-    decoder = CommandDecoder({"forward": "w", "back": "s", "left": "a", "right": "d", "stop": b"\x05"})
+    decoder = CommandDecoder(ByteMap.from_strings({"forward": "w", "back": "s", "left": "a", "right": "d",
+                                                   "stop": "\x05"}))
     assert decoder.feed(b"wad\x058") == ["forward", "left", "right", "stop"] and decoder.unknown == 1
 
 
 @pytest.mark.parametrize("byte_map,error", [
-    ({**STOCK, "stop": b"8"}, "same byte"),
-    ({**STOCK, "stop": b"55"}, "single byte"),
-    ({k: v for k, v in STOCK.items() if k != "back"}, "lacks \\['back'\\]"),
-    ({**STOCK, "jump": b"j"}, "unknown motor command 'jump'"),
+    ({"stop": "8"}, "share the byte"),
+    ({"stop": "55"}, "exactly one character"),
+    ({"jump": "j"}, "unknown motor command"),
 ])
 def test_decoder_refuses_bad_maps(byte_map, error):
     with pytest.raises(ValueError, match=error):
-        CommandDecoder(byte_map)
+        CommandDecoder(ByteMap.from_strings(byte_map))
 
 
 def test_byte_map_comes_from_the_bridge_parameters_and_both_sides_agree():
+    # One parser for both ends of the line: the emulator reads the bridge's own parameters.
     params = config.ros_parameters("firebird.yaml", "firebird_bridge")
-    emulated = load_byte_map()
-    bridge = ByteMap.from_strings({c: params[f"byte_{c}"] for c in emulated})
-    assert emulated == {c: getattr(bridge, c) for c in emulated}
-    assert CommandDecoder().byte_map == emulated
-    # The two parsers agree on other spellings too (a control byte, a letter).
-    other = {**params, "byte_stop": "\x05", "byte_forward": "w"}
-    assert load_byte_map(other) == {c: getattr(ByteMap.from_strings({c: other[f"byte_{c}"] for c in emulated}), c)
-                                    for c in emulated}
-    with pytest.raises(config.ConfigError, match="byte_left must be a string of exactly one character"):
-        load_byte_map({**params, "byte_left": 4})
-    with pytest.raises(config.ConfigError, match="no byte_back"):
-        load_byte_map({k: v for k, v in params.items() if k != "byte_back"})
+    bridge = ByteMap.from_strings({c: params[f"byte_{c}"] for c in ("forward", "back", "left", "right", "stop")})
+    assert CommandDecoder().byte_map == bridge == ByteMap.from_parameters(params)
+    other = {**params, "byte_stop": "\x05", "byte_forward": "w"}   # a control byte, a letter
+    assert CommandDecoder(ByteMap.from_parameters(other)).feed(b"w\x05") == ["forward", "stop"]
+    with pytest.raises(ProtocolError, match="byte for 'left' must be a string of exactly one character"):
+        ByteMap.from_parameters({**params, "byte_left": 4})
+    with pytest.raises(ProtocolError, match="lack byte_back"):
+        ByteMap.from_parameters({k: v for k, v in params.items() if k != "byte_back"})
 
 
 def test_pty_is_a_serial_port_that_echoes_and_decodes():

@@ -5,12 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from gridnav_firebird.protocol import (
-    ByteMap, Calibration, EchoChecker, HeadingTracker, PlanRun, ProtocolError, Segment,
-    action_heading, aim_at_cell_centre, check_action, normalize, plan_move, turn_angle)
+from gridnav_firebird.motion import (
+    Calibration, HeadingTracker, PlanRun, Segment, action_heading, aim_at_cell_centre, check_action, normalize,
+    plan_move, turn_angle)
+from gridnav_firebird.protocol import ByteMap, EchoChecker, ProtocolError
 
 N, NE, E, SE, S, SW, W, NW = range(8)
-CAL = Calibration(turn_time_per_45deg=0.3, drive_time_per_cell=1.25, settle_time=0.2, min_turn_time=0.05)
+CAL = Calibration(turn_time_per_45deg=0.3, drive_time_per_cell=1.25, pause_after_turn=0.2, min_turn_time=0.05)
 STOCK = ByteMap()
 DEG = math.pi / 180
 
@@ -122,8 +123,8 @@ def test_tiny_heading_errors_are_not_turned():
     assert [s.byte for s in plan_move(0.5 * DEG, N, no_minimum).segments] == [b"8", b"5"]  # rounds to 0 s
 
 
-def test_settle_time_zero_drives_straight_on_after_the_turn():
-    cal = Calibration(0.3, 1.0, settle_time=0.0)
+def test_pause_after_turn_zero_drives_straight_on_after_the_turn():
+    cal = Calibration(0.3, 1.0, pause_after_turn=0.0)
     assert plan_move(0.0, SE, cal).segments == (Segment(b"6", 0.9), Segment(b"8", 1.41), Segment(b"5", 0.0))
 
 
@@ -169,7 +170,7 @@ def test_bad_headings_are_refused(heading):
     (dict(turn_time_per_45deg=0.0), "turn_time_per_45deg must be a positive"),
     (dict(drive_time_per_cell=-1.0), "drive_time_per_cell must be a positive"),
     (dict(drive_time_per_cell=math.nan), "drive_time_per_cell"),
-    (dict(settle_time=-0.1), "settle_time must be zero or more"),
+    (dict(pause_after_turn=-0.1), "pause_after_turn must be zero or more"),
 ])
 def test_bad_calibration_is_named(fields, error):
     args = dict(turn_time_per_45deg=0.3, drive_time_per_cell=1.0)

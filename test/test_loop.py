@@ -14,6 +14,7 @@ import yaml
 from std_msgs.msg import String
 
 from gridnav_agent.trainer import RunSettings, Trainer
+from gridnav_core import interfaces as ifc
 from launch_harness import NodeProcess
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -40,8 +41,8 @@ def test_trained_policy_reaches_the_goal_line_through_the_whole_graph(trained_po
             entry["parameters"].update(scenario="dynamic-dynamic", obstacles=4, seed=11, camera_rate=15.0)
     path = tmp_path / "bringup.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
-    probe.subscribe("/sim/episode", String)
-    probe.subscribe("/agent/episode", String)
+    probe.subscribe(ifc.SIM_EPISODE)
+    probe.subscribe(ifc.AGENT_EPISODE)
     bringup = NodeProcess("bringup", "--config", str(path), "--policy", str(trained_policy), "--episodes", "4",
                           "--time-scale", str(TIME_SCALE), "--domain-id", str(domain_id), domain_id=domain_id,
                           cwd=tmp_path)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gridnav_perception import calibrate
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer
 
 RENDERER = ArenaRenderer(GridSpec.from_config())

@@ -9,11 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from gridnav_perception.extractor import DESCRIPTIONS, GridExtractor, PerceptionConfig
-from gridnav_sim import config
-from gridnav_sim.config import ConfigError
+from gridnav_perception.extractor import GridExtractor
+from gridnav_perception.settings import DESCRIPTIONS, PerceptionConfig
+from gridnav_core import config
+from gridnav_core.config import ConfigError
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer, RenderStyle
 
 cv2.setNumThreads(1)

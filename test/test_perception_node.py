@@ -16,9 +16,9 @@ from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import UInt8MultiArray
 
-from gridnav_sim import image_codec
+from gridnav_core import image as image_codec, interfaces as ifc
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer
 from launch_harness import NodeProcess
 
@@ -46,9 +46,9 @@ class Rig:
 
     def __init__(self, probe, node):
         self.probe, self.node = probe, node
-        self.probe.subscribe("/grid_state", UInt8MultiArray)
-        self.probe.subscribe("/robot_pose", Pose2D)
-        self.images = probe.publisher("/camera/image_raw", Image)
+        self.probe.subscribe(ifc.GRID_STATE)
+        self.probe.subscribe(ifc.ROBOT_POSE)
+        self.images = probe.publisher(ifc.CAMERA_IMAGE)
         probe.wait_for_subscriber(self.images, timeout=15)
 
     def send_until_state(self, msg, expected, timeout=5.0):
@@ -109,7 +109,7 @@ def test_a_best_effort_camera_is_served_through_the_standard_qos_override(probe,
         probe.wait_for_node("perception", timeout=15)
         rig = Rig(probe, node)
         assert reliability_of_the_image_subscription(probe) == ReliabilityPolicy.BEST_EFFORT
-        rig.images = probe.publisher("/camera/image_raw", Image, qos_profile_sensor_data)
+        rig.images = probe.publisher(ifc.CAMERA_IMAGE, qos=qos_profile_sensor_data)
         probe.wait_for_subscriber(rig.images)
         agent, obstacles = (2, 8), [(5, 5)]
         rig.send_until_state(image(agent, 1.0, obstacles, "rgb8"), SPEC.encode(agent, obstacles, dtype=np.uint8))

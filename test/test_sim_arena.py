@@ -9,15 +9,16 @@ import math
 import numpy as np
 import pytest
 
-from gridnav_firebird.protocol import Calibration, plan_move
+from gridnav_core.gridworld import GridSpec
+from gridnav_firebird.motion import Calibration, plan_move
 from gridnav_perception.extractor import GridExtractor
-from gridnav_sim.arena import (ArenaBusy, ContinuousArena, GridArena, WorldConfig, cell_of, circle_hits,
-                               distance_to_square, move_cost, nudge_into, obstacle_square)
-from gridnav_sim.model import GridSpec
+from gridnav_sim.arena import ArenaBusy, GridArena, cell_of
+from gridnav_sim.physical.arena import (ContinuousArena, WorldConfig, circle_hits, distance_to_square, move_cost,
+                                        nudge_into, obstacle_square)
 from gridnav_sim.render import ArenaRenderer
 
 SPEC = GridSpec.from_config()
-IDEAL = WorldConfig.from_config("ideal")
+IDEAL = WorldConfig.from_config("grid")
 PHYSICAL = WorldConfig.from_config("physical")
 N, NE, E, SE, S, SW, W, NW = range(8)
 RADIUS = PHYSICAL.footprint_radius_cells
@@ -30,7 +31,7 @@ def calibration(world):
     # exact timings (no 10 ms rounding) so the ideal world is exact without snapping
     return Calibration(turn_time_per_45deg=world.robot.turn_time_per_45deg(),
                        drive_time_per_cell=world.robot.drive_time_per_cell(world.cell_size_m),
-                       settle_time=0.2, time_quantum=1e-6)
+                       pause_after_turn=0.2, time_quantum=1e-6)
 
 
 class Player:
@@ -53,7 +54,7 @@ class Player:
         end = t + 0.5
         while self.t < end and self.record is None:
             self.t += 0.01
-            self.record = self.arena.advance(self.t)
+            self.record = self.arena.advance(self.t).record
         return self.record
 
 
@@ -109,7 +110,7 @@ def test_physical_collision_stops_at_the_contact_point_and_is_shown_in_the_obsta
     # after the end the robot is frozen: more bytes change nothing
     before = p.arena.robot.pose
     p.arena.command(p.t, "forward")
-    assert p.arena.advance(p.t + 2.0) is None and p.arena.robot.pose == before
+    assert p.arena.advance(p.t + 2.0).record is None and p.arena.robot.pose == before
 
 
 def test_diagonal_corner_cutting_between_two_obstacles_collides_in_the_physical_world_only():
@@ -175,7 +176,7 @@ def test_physical_robot_at_a_slant_into_the_wall_slides_along_it():
     p.arena.command(p.cal.drive_time_per_cell, "stop")
     while p.t < p.cal.drive_time_per_cell + 0.5:
         p.t += 0.01
-        assert p.arena.advance(p.t) is None
+        assert p.arena.advance(p.t).record is None
     pose = p.arena.robot.pose
     assert pose.x == pytest.approx(RADIUS, abs=1e-6)            # held at the wall...
     assert 3.2 < pose.y < 3.8 and p.arena.bumps == 1            # ...but about one cell further north
@@ -217,7 +218,7 @@ def test_a_start_in_the_middle_of_a_move_ignores_that_move_until_its_stop():
 
 
 def test_ideal_snapping_absorbs_the_bridges_10ms_timing():
-    cal = Calibration(turn_time_per_45deg=0.293, drive_time_per_cell=1.248, settle_time=0.2)  # the bridge's
+    cal = Calibration(turn_time_per_45deg=0.293, drive_time_per_cell=1.248, pause_after_turn=0.2)  # the bridge's
     p = Player(IDEAL, (6, 2), [])
     p.cal = cal
     for action in (NE, NE, E, N):

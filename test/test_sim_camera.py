@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from gridnav_perception.extractor import GridExtractor
-from gridnav_sim.camera import CameraModel, CameraNoise, marker_discs
-from gridnav_sim.config import ConfigError
+from gridnav_sim.physical.camera import CameraModel, CameraNoise, marker_discs
+from gridnav_core.config import ConfigError
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer
 
 SPEC = GridSpec.from_config()
@@ -41,7 +41,7 @@ def through(camera, x, y, heading, obstacles, dt=1 / 15):
 
 
 def test_the_ideal_camera_changes_nothing():
-    camera = CameraModel(CameraNoise.from_config("ideal"), seed=0)
+    camera = CameraModel(CameraNoise.from_config("grid"), seed=0)
     assert camera.noise.is_ideal and not PHYSICAL.is_ideal
     frame = RENDERER.render(3.5, 4.5, 1.0, [(2, 2)])
     out = camera.apply(frame, 0.1, marker_discs(RENDERER, 3.5, 4.5, 1.0), BODY)

@@ -10,9 +10,9 @@ import itertools
 import numpy as np
 import pytest
 
-from gridnav_sim import config
+from gridnav_core import config
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.planner import UnsolvableLayout, cost_to_goal, plan
 from gridnav_sim.vector import VectorGridWorld
 from gridnav_sim.world import GridWorld

@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gridnav_sim  # noqa: F401
-from gridnav_sim.model import LayoutError
+from gridnav_core.gridworld import LayoutError
 from gridnav_sim.planner import UnsolvableLayout
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.planner import plan
 
 SPEC = GridSpec.from_config()

@@ -21,12 +21,12 @@ from std_msgs.msg import String, UInt8, UInt8MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 from gridnav_perception.extractor import GridExtractor
-from gridnav_sim import image_codec
+from gridnav_core import image as image_codec
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.planner import plan
-from gridnav_sim.robot import RobotGeometry
-from gridnav_sim.sim_node import image_qos, latched_qos
+from gridnav_sim.physical.robot import RobotGeometry
+from gridnav_core import interfaces as ifc
 from launch_harness import NodeProcess
 
 pytestmark = pytest.mark.ros
@@ -92,12 +92,12 @@ def direct(probe, domain_id):
     node = NodeProcess("sim", domain_id=domain_id,
                        params=dict(BASE, mode="direct", camera_rate=20.0, move_duration=0.1, auto_reset=False))
     try:
-        probe.subscribe("/camera/image_raw", Image, image_qos(), keep=100)
+        probe.subscribe(ifc.CAMERA_IMAGE, keep=100)
         for topic, kind in (("/sim/pose", Pose2D), ("/sim/grid_state", UInt8MultiArray)):
             probe.subscribe(topic, kind)
-        probe.subscribe("/sim/episode", String, latched_qos(100))
-        probe.subscribe("/move_done", UInt32, latched_qos())
-        action = probe.publisher("/action", UInt8)
+        probe.subscribe(ifc.SIM_EPISODE)
+        probe.subscribe(ifc.MOVE_DONE)
+        action = probe.publisher(ifc.ACTION)
         probe.wait_for_subscriber(action, timeout=15)
         yield node, action
     finally:
@@ -157,7 +157,7 @@ def test_direct_mode(direct, probe):
 
     # --- /reset: the same layout again (fixed-fixed), the robot back on its start
     t0 = time.monotonic()
-    reply = probe.call(Trigger, "/reset")
+    reply = probe.call(ifc.RESET)
     layout = json.loads(reply.message)
     assert reply.success and layout["episode"] == 2 and layout["start"] == list(START)
     assert layout["obstacles"] == [list(o) for o in OBSTACLES]
@@ -178,7 +178,7 @@ def test_direct_mode(direct, probe):
     assert [e["episode"] for e in episodes(probe)] == [2]    # episode 1 was reset, not finished
 
     # --- goal: the planner's path succeeds at the optimal cost
-    probe.call(Trigger, "/reset")
+    probe.call(ifc.RESET)
     best = plan(SPEC, START, OBSTACLES)
     play(probe, action, best.actions)
     record = wait_episode(probe, 3)
@@ -186,7 +186,7 @@ def test_direct_mode(direct, probe):
     assert record["cost"] == pytest.approx(best.cost) == pytest.approx(record["optimal_cost"])
 
     # --- timeout: back and forth for max_steps moves
-    probe.call(Trigger, "/reset")
+    probe.call(ifc.RESET)
     play(probe, action, [SIDE if k % 2 == 0 else (SIDE + 4) % 8 for k in range(SPEC.max_steps)])
     record = wait_episode(probe, 4)
     assert record["outcome"] == "timeout" and record["moves"] == SPEC.max_steps
@@ -196,9 +196,9 @@ def test_direct_mode(direct, probe):
 def serial_node(probe, domain_id, **params):
     node = NodeProcess("sim", domain_id=domain_id, params=dict(BASE, mode="serial", camera_rate=15.0, **params))
     path = node.wait_for_output(r"serial port: (/dev/pts/\d+)").group(1)
-    probe.subscribe("/sim/serial_port", String, latched_qos())
-    probe.subscribe("/sim/pose", Pose2D)
-    probe.subscribe("/sim/episode", String, latched_qos(100))
+    probe.subscribe(ifc.SIM_SERIAL_PORT)
+    probe.subscribe(ifc.SIM_POSE)
+    probe.subscribe(ifc.SIM_EPISODE)
     assert probe.wait_for("/sim/serial_port", timeout=15).data == path
     return node, path
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gridnav_sim.layouts import LayoutSampler
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.planner import UnsolvableLayout, cost_to_goal, plan
 
 SMALL = GridSpec.from_config(rows=4, cols=3, random_obstacles=(1, 4))

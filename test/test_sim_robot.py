@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from gridnav_sim import config
-from gridnav_sim.config import ConfigError
-from gridnav_sim.robot import DiffDriveRobot, MotionNoise, RobotGeometry, Verdict, normalize
+from gridnav_core import config
+from gridnav_core.config import ConfigError
+from gridnav_sim.physical.robot import DiffDriveRobot, MotionNoise, RobotGeometry, Verdict, normalize
 
 GEOMETRY = RobotGeometry.from_config()
 CELL = config.load("arena.yaml")["arena"]["cell_size_m"]
-IDEAL = MotionNoise.from_config("ideal")
+IDEAL = MotionNoise.from_config("grid")
 PHYSICAL = MotionNoise.from_config("physical")
 DRIVE = GEOMETRY.drive_time_per_cell(CELL)
 TURN = GEOMETRY.turn_time_per_45deg()
@@ -135,7 +135,7 @@ def test_physical_turn_turns_the_expected_angle_within_its_noise():
 
 
 def test_latency_delays_every_command_in_order():
-    noise = MotionNoise.from_config("ideal", latency_mean_s=0.05, latency_sd_s=0.02)
+    noise = MotionNoise.from_config("grid", latency_mean_s=0.05, latency_sd_s=0.02)
     r = robot(noise, seed=1)
     effects = [r.command(t, name) for t, name in [(0.0, "forward"), (0.001, "stop"), (0.5, "right")]]
     assert effects[0] > 0.0 and effects[1] >= effects[0] and effects[2] > 0.5
@@ -147,7 +147,7 @@ def test_latency_delays_every_command_in_order():
 
 
 def test_spin_up_lag_gives_a_smooth_start():
-    noise = MotionNoise.from_config("ideal", spin_up_time_s=0.1)
+    noise = MotionNoise.from_config("grid", spin_up_time_s=0.1)
     r = robot(noise)
     r.command(0.0, "forward")
     r.advance(0.1)

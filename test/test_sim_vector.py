@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.vector import VectorGridWorld
 from gridnav_sim.world import GridWorld
 

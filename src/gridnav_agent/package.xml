@@ -2,15 +2,15 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>gridnav_agent</name>
-  <version>0.1.0</version>
-  <description>The paper's Q-network (ε-greedy DQN), a faster learner, the trainer, the reproduction of Tables II-IV, and the agent node.</description>
+  <version>0.2.0</version>
+  <description>The paper's Q-network (epsilon-greedy DQN) and a faster learner: presets, training on the simulator, evaluation, checkpoints, the trainer and agent nodes, and the reproduction of Tables II-IV.</description>
   <maintainer email="gridnav@example.org">gridnav developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>gridnav_core</exec_depend>
   <exec_depend>gridnav_sim</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

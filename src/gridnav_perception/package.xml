@@ -2,13 +2,13 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>gridnav_perception</name>
-  <version>0.1.0</version>
-  <description>Overhead camera image to the 240-bit grid state and the robot pose, by OpenCV colour segmentation.</description>
+  <version>0.2.0</version>
+  <description>Overhead camera image to the grid state and the robot pose (OpenCV), the perception node and a calibration helper.</description>
   <maintainer email="gridnav@example.org">gridnav developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>gridnav_sim</exec_depend>
+  <exec_depend>gridnav_core</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -1,23 +1,23 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = "gridnav_perception"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
+        # Each package installs its own config files (gridnav_core.config finds them there).
+        ("share/" + PACKAGE + "/config", ["../../config/perception.yaml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="gridnav developers",
-    description="Overhead camera image to the 240-bit grid state and the robot pose, by OpenCV colour segmentation.",
+    description="Overhead camera image to the grid state and the robot pose (OpenCV), the perception node and a calibration helper.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

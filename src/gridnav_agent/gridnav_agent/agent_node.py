@@ -3,12 +3,12 @@
     ros2 run gridnav_agent agent --ros-args -p policy:=runs/fast/policy.pt
     ros2 run gridnav_agent agent --ros-args -p mode:=train -p policy:=runs/fast/policy.pt -p run_dir:=runs/real
 
-Subscribes ``/grid_state`` (std_msgs/UInt8MultiArray, 240 bits) and
-``/move_done`` (std_msgs/UInt32, the robot's count of finished moves);
-publishes ``/action`` (std_msgs/UInt8, 0..7) and ``/agent/episode``
-(std_msgs/String, one JSON object per episode the agent saw end). In train
-mode, ``/agent/set_learning`` (std_srvs/SetBool) switches between learning
-with exploration (true) and greedy testing without learning (false).
+Reads ``grid_state`` and ``move_done`` (the robot's count of finished moves);
+publishes ``action`` (0..7) and ``agent/episode`` (one JSON object per episode
+the agent saw end). In train mode, ``agent/set_learning`` switches between
+learning with exploration (true) and greedy testing without learning (false).
+Types and QoS: :mod:`gridnav_core.interfaces`. The node never imports the
+simulator: its logic is :mod:`gridnav_agent.online`.
 """
 
 from __future__ import annotations
@@ -19,19 +19,18 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String, UInt8, UInt8MultiArray, UInt32
-from std_srvs.srv import SetBool
+from std_msgs.msg import String, UInt8
 
-from gridnav_sim import rosutil
-from gridnav_sim.model import GridSpec
+from gridnav_core import interfaces as ifc
+from gridnav_core import node as plumbing
+from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint
-from .learner import DQNLearner
+from .learner import DQNLearner, LearnerSettings
 from .networks import build_network, describe
-from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate, learner_settings
+from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
 from .policy import load_policy, network_for
-from .trainer import preset_config
+from .presets import load_preset
 
 DESCRIPTIONS = {
     "mode": "infer (greedy with the policy) | train (online ε-greedy Q-learning)",
@@ -40,7 +39,7 @@ DESCRIPTIONS = {
     "run_dir": "train mode: where checkpoints and policy.pt go",
     "state_timeout": "s; a grid state older than this is never acted on",
     "move_timeout": "s; stop waiting for /move_done after this long",
-    "settle_time": "s after /move_done before a grid state counts as a picture of the robot at rest",
+    "state_delay": "s after /move_done before a grid state counts as a picture of the robot at rest",
     "epsilon_start": "train mode: exploration at the first real episode",
     "epsilon_end": "train mode: final exploration",
     "epsilon_decay_episodes": "train mode: episodes over which exploration falls linearly",
@@ -53,76 +52,77 @@ DESCRIPTIONS = {
     "seed": "train mode: seed of exploration and replay",
     "device": "torch device",
 }
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 UPDATES_PER_TICK = 4   # gradient steps per 20 ms tick: learning never starves the callbacks
 
 
 class AgentNode(Node):
-    def __init__(self):
-        super().__init__("agent")
-        p = rosutil.declare_parameters(self, "agent_node.yaml", DESCRIPTIONS)
+    def __init__(self, **kwargs):
+        super().__init__("agent", **kwargs)
+        p = plumbing.declare_parameters(self, "agent_node.yaml", DESCRIPTIONS)
         self.p = p
         if p.mode not in ("infer", "train"):
-            raise rosutil.ParameterError(f"parameter 'mode' must be infer or train, got {p.mode!r}")
+            raise plumbing.ParameterError(f"parameter 'mode' must be infer or train, got {p.mode!r}")
         self.spec = GridSpec.from_config()
-        self.gate = StepGate(p.state_timeout, p.move_timeout, p.settle_time)
+        self.gate = StepGate(p.state_timeout, p.move_timeout, p.state_delay)
         self.online: OnlineLearner | None = None
         try:
             if p.mode == "infer":
                 if not p.policy:
-                    raise rosutil.ParameterError("infer mode needs -p policy:=<checkpoint> (train one with "
+                    raise plumbing.ParameterError("infer mode needs -p policy:=<checkpoint> (train one with "
                                                  "`ros2 run gridnav_agent trainer`)")
                 self.policy = load_policy(p.policy, p.device)
                 self.metadata = self.policy.metadata
                 charge = False
             else:
                 self._setup_training(p)
-                charge = bool(self.preset.get("charge_goal_move", False))
+                charge = self.preset.charge_goal_move
         except (checkpoint.CheckpointError, ValueError) as exc:
-            raise rosutil.ParameterError(str(exc)) from exc
+            raise plumbing.ParameterError(str(exc)) from exc
         self.tracker = EpisodeTracker(self.spec, charge_goal_move=charge)
         self._state: np.ndarray | None = None
         self._state_time = -float("inf")
-        self.action_pub = self.create_publisher(UInt8, "/action", 10)
-        self.episode_pub = self.create_publisher(String, "/agent/episode", 10)
-        self.create_subscription(UInt8MultiArray, "/grid_state", self._on_state, 10)
-        self.create_subscription(UInt32, "/move_done", self._on_move_done, LATCHED)
+        self.action_pub = self.create_publisher(UInt8, ifc.ACTION.name, ifc.ACTION.pub_qos())
+        self.episode_pub = self.create_publisher(String, ifc.AGENT_EPISODE.name, ifc.AGENT_EPISODE.pub_qos())
+        states = self.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, self._on_state,
+                                          ifc.GRID_STATE.sub_qos())
+        self.state_topic = states.topic_name
+        self.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, self._on_move_done,
+                                 ifc.MOVE_DONE.sub_qos())
         self.create_timer(0.02, self._on_tick)
         if self.online is not None:
-            self.create_service(SetBool, "/agent/set_learning", self._on_set_learning)
+            self.create_service(ifc.SET_LEARNING.srv_type, ifc.SET_LEARNING.name, self._on_set_learning)
         self.get_logger().info(f"{p.mode} mode with {self.metadata.get('network_shape')} "
                                f"({p.policy or 'random weights'}); waiting for /grid_state and /move_done")
 
     def _setup_training(self, p) -> None:
-        self.preset = dict(preset_config(p.preset))
+        self.preset = load_preset(p.preset)
         if p.policy:
             payload = checkpoint.load(p.policy, p.device)
             self.metadata = payload["metadata"]
             net = network_for(self.metadata)
             net.load_state_dict(payload["state_dict"])
-            self.preset["network"] = self.metadata["network"]
         else:
-            net = build_network(self.preset["network"], self.spec)
-            self.metadata = {"network": dict(self.preset["network"]),
-                             "network_shape": describe(self.preset["network"], self.spec),
-                             "grid": {"rows": self.spec.rows, "cols": self.spec.cols,
+            net = build_network(self.preset.network, self.spec)
+            self.metadata = {"network": self.preset.network.to_dict(),
+                             "network_shape": describe(self.preset.network, self.spec),
+                             "grid": {"rows": self.spec.rows, "cols": self.spec.cols, "bits": list(self.spec.bits),
                                       "n_features": self.spec.n_features, "n_actions": self.spec.n_actions}}
-        learner = DQNLearner(net, learner_settings(self.preset, p.lr), p.device)
+        learner = DQNLearner(net, LearnerSettings.from_preset(self.preset, p.lr), p.device)
         self.online = OnlineLearner(self.spec, learner, OnlineSettings(
             p.epsilon_start, p.epsilon_end, p.epsilon_decay_episodes, p.batch_size, p.buffer_size,
             p.learning_starts, p.updates_per_move, p.checkpoint_every, p.seed))
         self.run_dir = Path(p.run_dir)
 
     # -------------------------------------------------------------- callbacks
-    def _on_move_done(self, msg: UInt32) -> None:
+    def _on_move_done(self, msg) -> None:
         self.gate.on_move_done(int(msg.data), time.monotonic())
 
-    def _on_state(self, msg: UInt8MultiArray, info=None) -> None:
-        bits = np.frombuffer(bytes(msg.data), dtype=np.uint8)
-        if bits.shape != (self.spec.n_features,) or bits.max(initial=0) > 1:
-            self.get_logger().error(f"/grid_state must carry {self.spec.n_features} bits of 0/1, got "
-                                    f"{bits.size} values (max {bits.max(initial=0)}); ignored",
-                                    throttle_duration_sec=5.0)
+    def _on_state(self, msg, info=None) -> None:
+        spec = self.spec
+        try:
+            bits = ifc.read_state(msg, spec.rows, spec.cols, spec.bits_per_cell)
+        except ifc.StateError as exc:
+            self.get_logger().error(f"{self.state_topic} {exc}; ignored", throttle_duration_sec=5.0)
             return
         now = time.monotonic()
         # The state's age counts from when it was published, not from when this callback ran.
@@ -195,7 +195,7 @@ class AgentNode(Node):
 
 
 def main(args=None) -> int:
-    return rosutil.run(AgentNode, args)
+    return plumbing.run(AgentNode, args=args)
 
 
 if __name__ == "__main__":

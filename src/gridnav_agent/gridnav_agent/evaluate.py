@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.vector import VectorGridWorld
 
 # Test episodes draw their layouts from episode seeds this far above the

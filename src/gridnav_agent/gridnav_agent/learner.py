@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import torch
 from torch import nn
 
+from .presets import Preset
 from .replay import Batch
 
 
@@ -47,12 +47,14 @@ class LearnerSettings:
     double: bool
     target_update: int      # gradient steps between target syncs; 0 = no target network
     grad_clip: float        # max gradient norm; 0 = none
+    fused_adam: bool = False
 
     @classmethod
-    def from_preset(cls, cfg: Mapping) -> "LearnerSettings":
-        return cls(gamma=float(cfg["gamma"]), lr=float(cfg["lr"]), optimizer=str(cfg["optimizer"]),
-                   loss=str(cfg["loss"]), double=bool(cfg["double"]), target_update=int(cfg["target_update"]),
-                   grad_clip=float(cfg.get("grad_clip", 0.0)))
+    def from_preset(cls, preset: Preset, lr: float | None = None) -> "LearnerSettings":
+        """The preset's learning numbers; ``lr`` (if given and not 0) replaces its learning rate."""
+        return cls(gamma=preset.gamma, lr=lr or preset.lr, optimizer=preset.optimizer, loss=preset.loss,
+                   double=preset.double, target_update=preset.target_update, grad_clip=preset.grad_clip,
+                   fused_adam=preset.fused_adam)
 
 
 class DQNLearner:
@@ -68,7 +70,9 @@ class DQNLearner:
         if settings.optimizer == "rmsprop":
             self.optimizer = torch.optim.RMSprop(params, lr=settings.lr)
         elif settings.optimizer == "adam":
-            self.optimizer = torch.optim.Adam(params, lr=settings.lr)
+            # fused: one kernel for the whole step, the same maths (measured cheaper on a CPU here)
+            fused = settings.fused_adam and self.device.type in ("cpu", "cuda")
+            self.optimizer = torch.optim.Adam(params, lr=settings.lr, fused=fused or None)
         else:
             raise ValueError(f"unknown optimizer {settings.optimizer!r}; expected rmsprop or adam")
         if settings.loss not in ("mse", "huber"):

@@ -10,12 +10,12 @@ holds in all others.
 
 from __future__ import annotations
 
-from typing import Mapping
-
 import torch
 from torch import nn
 
-from gridnav_sim.model import AGENT_BIT, BITS_PER_CELL, GOAL_BIT, OBSTACLE_BIT, GridSpec
+from gridnav_core.gridworld import GridSpec
+
+from .presets import NetworkSpec
 
 
 class MLPQNet(nn.Module):
@@ -52,15 +52,16 @@ class GridConvQNet(nn.Module):
     far the goal line is).
     """
 
-    def __init__(self, rows: int, cols: int, n_actions: int, channels: int = 32, layers: int = 5,
-                 kernel: int = 3):
+    def __init__(self, spec: GridSpec, channels: int = 32, layers: int = 5, kernel: int = 3):
         super().__init__()
+        rows, cols, n_actions = spec.rows, spec.cols, spec.n_actions
         self.rows, self.cols = rows, cols
+        self.bits, self.agent_bit = spec.bits_per_cell, spec.agent_bit
         coords = torch.stack([torch.ones(rows, cols),
                               torch.arange(rows, dtype=torch.float32)[:, None].expand(rows, cols) / max(rows - 1, 1)])
         self.register_buffer("coords", coords, persistent=False)
         convs: list[nn.Module] = []
-        width = BITS_PER_CELL + 2
+        width = self.bits + 2
         for _ in range(layers):
             convs += [nn.Conv2d(width, channels, kernel, padding=kernel // 2), nn.ReLU()]
             width = channels
@@ -69,10 +70,10 @@ class GridConvQNet(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         n = obs.shape[0]
-        grid = obs.view(n, self.rows, self.cols, BITS_PER_CELL).permute(0, 3, 1, 2)
+        grid = obs.view(n, self.rows, self.cols, self.bits).permute(0, 3, 1, 2)
         x = torch.cat([grid, self.coords.expand(n, -1, -1, -1)], dim=1)
-        qmap = self.head(self.trunk(x)).flatten(2)                  # (n, actions, cells)
-        agent_cell = grid[:, AGENT_BIT].flatten(1).argmax(dim=1)    # (n,)
+        qmap = self.head(self.trunk(x)).flatten(2)                       # (n, actions, cells)
+        agent_cell = grid[:, self.agent_bit].flatten(1).argmax(dim=1)    # (n,)
         return qmap.gather(2, agent_cell.view(n, 1, 1).expand(n, qmap.shape[1], 1)).squeeze(2)
 
 
@@ -87,9 +88,12 @@ class EgoMLPQNet(nn.Module):
     holds everywhere. Optionally dueling heads (Wang et al. 2016).
     """
 
-    def __init__(self, rows: int, cols: int, n_actions: int, hidden: list[int], dueling: bool = True):
+    def __init__(self, spec: GridSpec, hidden: list[int], dueling: bool = True):
         super().__init__()
+        rows, cols, n_actions = spec.rows, spec.cols, spec.n_actions
         self.rows, self.cols = rows, cols
+        self.bits = spec.bits_per_cell
+        self.agent_bit, self.goal_bit, self.obstacle_bit = spec.agent_bit, spec.goal_bit, spec.obstacle_bit
         self.win_r, self.win_c = 2 * rows - 1, 2 * cols - 1
         # Window cell (i, j) of an agent at (r, c) is padded-grid cell (r + i, c + j),
         # the padded grid having rows - 1 and cols - 1 zero cells on each side.
@@ -104,35 +108,32 @@ class EgoMLPQNet(nn.Module):
     def agent_view(self, obs: torch.Tensor) -> torch.Tensor:
         """(N, 3, 2*rows-1, 2*cols-1): obstacle, goal and arena planes centred on the agent."""
         n, R, C = obs.shape[0], self.rows, self.cols
-        grid = obs.view(n, R, C, BITS_PER_CELL)
-        planes = torch.stack([grid[..., OBSTACLE_BIT], grid[..., GOAL_BIT], torch.ones_like(grid[..., 0])], dim=1)
+        grid = obs.view(n, R, C, self.bits)
+        planes = torch.stack([grid[..., self.obstacle_bit], grid[..., self.goal_bit], torch.ones_like(grid[..., 0])],
+                             dim=1)
         padded = nn.functional.pad(planes, (C - 1, C - 1, R - 1, R - 1)).flatten(2)   # (n, 3, padded cells)
-        agent = grid[..., AGENT_BIT].flatten(1).argmax(dim=1)
+        agent = grid[..., self.agent_bit].flatten(1).argmax(dim=1)
         r, c = agent // C, agent % C
         index = (r * self.pad_c + c)[:, None] + self.window[None, :]
         return padded.gather(2, index[:, None, :].expand(n, 3, -1)).view(n, 3, self.win_r, self.win_c)
 
 
-def build_network(net_cfg: Mapping, spec: GridSpec) -> nn.Module:
-    """A Q-network from a preset's ``network`` section."""
-    kind = net_cfg.get("type")
-    if kind == "mlp":
-        return MLPQNet(spec.n_features, list(net_cfg["hidden"]), spec.n_actions,
-                       float(net_cfg.get("dropout", 0.0)), bool(net_cfg.get("dueling", False)))
-    if kind == "ego_mlp":
-        return EgoMLPQNet(spec.rows, spec.cols, spec.n_actions, list(net_cfg["hidden"]),
-                          bool(net_cfg.get("dueling", True)))
-    if kind == "grid_conv":
-        return GridConvQNet(spec.rows, spec.cols, spec.n_actions, int(net_cfg["channels"]),
-                            int(net_cfg["layers"]), int(net_cfg.get("kernel", 3)))
-    raise ValueError(f"unknown network type {kind!r}; expected mlp, ego_mlp or grid_conv")
+def build_network(net: NetworkSpec, spec: GridSpec) -> nn.Module:
+    """A Q-network of a preset's :class:`NetworkSpec` for the arena of ``spec``."""
+    if net.type == "mlp":
+        return MLPQNet(spec.n_features, list(net.hidden), spec.n_actions, net.dropout, net.dueling)
+    if net.type == "ego_mlp":
+        return EgoMLPQNet(spec, list(net.hidden), net.dueling)
+    if net.type == "grid_conv":
+        return GridConvQNet(spec, net.channels, net.layers, net.kernel)
+    raise ValueError(f"unknown network type {net.type!r}; expected mlp, ego_mlp or grid_conv")
 
 
-def describe(net_cfg: Mapping, spec: GridSpec) -> str:
+def describe(net: NetworkSpec, spec: GridSpec) -> str:
     """A short human-readable shape, e.g. ``mlp 240-164-150-8``."""
-    if net_cfg.get("type") == "mlp":
-        return "mlp " + "-".join(str(w) for w in [spec.n_features, *net_cfg["hidden"], spec.n_actions])
-    if net_cfg.get("type") == "ego_mlp":
-        return ("ego_mlp " + "-".join(str(w) for w in [spec.n_features, *net_cfg["hidden"], spec.n_actions])
+    if net.type == "mlp":
+        return "mlp " + "-".join(str(w) for w in [spec.n_features, *net.hidden, spec.n_actions])
+    if net.type == "ego_mlp":
+        return ("ego_mlp " + "-".join(str(w) for w in [spec.n_features, *net.hidden, spec.n_actions])
                 + " (agent-centred view)")
-    return f"grid_conv {net_cfg['layers']}x{net_cfg['channels']}ch -> {spec.n_actions} at the agent's cell"
+    return f"grid_conv {net.layers}x{net.channels}ch -> {spec.n_actions} at the agent's cell"

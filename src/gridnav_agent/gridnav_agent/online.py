@@ -3,7 +3,7 @@ online ε-greedy Q-learning on live transitions (the paper's real-world phase).
 
 One action per step: after an action the agent waits until the robot reports
 the move done (the bridge's ``/move_done`` count grows) and then acts on the
-first state published at least ``settle_time`` after that (time for a camera
+first state published at least ``state_delay`` after that (time for a camera
 picture of the robot at rest to come through), so it never stacks commands on
 a moving robot nor acts on a picture of one.
 A state older than ``state_timeout`` is never acted on.
@@ -22,13 +22,12 @@ into view: that move is dropped, not learned from.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
 
 import numpy as np
 
-from gridnav_sim.model import Cell, GridSpec
+from gridnav_core.gridworld import Cell, GridSpec
 
-from .learner import DQNLearner, LearnerSettings, linear_schedule
+from .learner import DQNLearner, linear_schedule
 from .replay import ReplayBuffer
 
 
@@ -59,12 +58,12 @@ class EpisodeSummary:
 class StepGate:
     """Decides when the agent may act: one move at a time, fresh states only."""
 
-    def __init__(self, state_timeout: float, move_timeout: float, settle_time: float = 0.0):
+    def __init__(self, state_timeout: float, move_timeout: float, state_delay: float = 0.0):
         self.state_timeout = state_timeout
         self.move_timeout = move_timeout
         # /grid_state carries no camera time stamp: a state published this soon after the move
         # ended may come from a picture taken while the robot was still moving.
-        self.settle_time = settle_time
+        self.state_delay = state_delay
         self.moves_done: int | None = None      # last count reported by the robot
         self.pending_since: float | None = None  # when the unanswered action was sent
         self._count_at_send: int | None = None
@@ -92,7 +91,7 @@ class StepGate:
 
     def may_act(self, state_time: float, now: float) -> bool:
         return (self.pending_since is None and self.moves_done is not None
-                and state_time > self.move_done_at + self.settle_time and now - state_time <= self.state_timeout)
+                and state_time > self.move_done_at + self.state_delay and now - state_time <= self.state_timeout)
 
 
 class EpisodeTracker:
@@ -253,10 +252,3 @@ class OnlineLearner:
             return False
         self.episodes += 1
         return self.s.checkpoint_every > 0 and self.episodes % self.s.checkpoint_every == 0
-
-
-def learner_settings(preset: Mapping[str, Any], lr: float | None) -> LearnerSettings:
-    settings = LearnerSettings.from_preset(preset)
-    if lr:
-        settings.lr = lr
-    return settings

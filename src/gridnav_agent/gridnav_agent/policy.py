@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint
 from .networks import build_network
+from .presets import NetworkSpec
 
 
 class Policy:
@@ -48,7 +49,7 @@ def network_for(metadata: dict[str, Any]) -> torch.nn.Module:
     """An untrained network of the shape a checkpoint's metadata describes."""
     grid = metadata["grid"]
     spec = GridSpec.from_config(rows=int(grid["rows"]), cols=int(grid["cols"]))
-    return build_network(metadata["network"], spec)
+    return build_network(NetworkSpec.from_mapping(metadata["network"]), spec)
 
 
 def load_policy(path: str | os.PathLike, device: str = "cpu") -> Policy:

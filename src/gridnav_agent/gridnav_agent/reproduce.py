@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gridnav_sim import config as gconfig
+from gridnav_core import config as gconfig
 
 QUICK_ROWS = 3            # quick mode: the first rows of each table only
 QUICK_SEEDS = 2
@@ -175,9 +175,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="output folder (default docs/results/<preset>, or runs/quick-... in quick mode)")
     args = parser.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
-    from .trainer import preset_config
+    from .presets import load_preset
     try:
-        preset_config(args.preset)
+        load_preset(args.preset)
     except ValueError as exc:
         parser.error(str(exc))
     tables = ["II", "III", "IV"] if args.table == "all" else [args.table]

@@ -16,30 +16,23 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
-from gridnav_sim import config as gconfig
-from gridnav_sim.model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from gridnav_sim.vector import VectorGridWorld
 
 from . import checkpoint
 from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate
 from .learner import DQNLearner, LearnerSettings, linear_schedule
 from .networks import build_network, describe
+from .presets import NetworkSpec, Preset, load_preset
 from .replay import ReplayBuffer
 
 METRIC_FIELDS = ["episodes", "steps", "updates", "epsilon", "loss", "accuracy", "path_cost_ratio",
                  "collision_rate", "timeout_rate", "wall_time"]
-
-
-def preset_config(name: str) -> dict[str, Any]:
-    presets = gconfig.load("agent.yaml")["presets"]
-    if name not in presets:
-        raise ValueError(f"unknown preset {name!r}; expected one of {', '.join(presets)}")
-    return presets[name]
 
 
 @dataclass
@@ -76,29 +69,27 @@ class Progress:
 
 
 class Trainer:
-    def __init__(self, run: RunSettings, preset: Mapping | None = None, spec: GridSpec | None = None):
+    def __init__(self, run: RunSettings, preset: Preset | None = None, spec: GridSpec | None = None):
         self.run = run
         rule = {"diagonal_past_obstacle": run.diagonal_past_obstacle} if run.diagonal_past_obstacle else {}
         self.spec = spec or GridSpec.from_config(**rule)
         self.spec.check_scenario(run.scenario, run.obstacles)
         if run.episodes < 1:
             raise ValueError(f"episodes must be positive, got {run.episodes}")
-        self.preset = dict(preset if preset is not None else preset_config(run.preset))
-        p = self.preset
+        self.preset = p = preset if preset is not None else load_preset(run.preset)
         if run.device.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError(f"device {run.device!r} asked for but CUDA is not available here")
         torch.set_num_threads(max(1, run.threads))
         torch.manual_seed(run.seed)
         self.rng = np.random.default_rng(run.seed)
-        self.learner = DQNLearner(build_network(p["network"], self.spec), LearnerSettings.from_preset(p), run.device)
-        self.buffer = ReplayBuffer(int(p["buffer_size"]), self.spec.n_features, seed=run.seed, device=run.device)
-        self.n_envs = int(p["n_envs"])
-        self._charge_goal_move = bool(p.get("charge_goal_move", False))
+        self.learner = DQNLearner(build_network(p.network, self.spec), LearnerSettings.from_preset(p), run.device)
+        self.buffer = ReplayBuffer(p.buffer_size, self.spec.n_features, seed=run.seed, device=run.device)
+        self.n_envs = p.n_envs
+        self._charge_goal_move = p.charge_goal_move
         self._move_costs = self.spec.move_costs.astype(np.float32)
         self.venv = VectorGridWorld(self.spec, self.n_envs, run.scenario, run.obstacles,
                                     layout_seed=run.layout_seed, episode_seed=run.seed)
-        eps = p["epsilon"]
-        self._eps = (float(eps["start"]), float(eps["end"]), float(eps["decay_fraction"]) * run.episodes)
+        self._eps = (p.epsilon.start, p.epsilon.end, p.epsilon.decay_fraction * run.episodes)
         self.episodes = self.steps = 0
         self.history: list[dict] = []
         self.losses: list[float] = []
@@ -139,7 +130,7 @@ class Trainer:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""
         start = tick = time.perf_counter()  # tick: since when training time is being counted
         p = self.preset
-        batch, starts, ratio = int(p["batch_size"]), int(p["learning_starts"]), float(p["updates_per_step"])
+        batch, starts, ratio = p.batch_size, p.learning_starts, p.updates_per_step
         while not self.done and time.perf_counter() - start < seconds:
             obs = self.obs.copy()  # the simulator rewrites its observation buffer in place
             actions = self.act(obs, self.epsilon)
@@ -217,11 +208,10 @@ class Trainer:
     def metadata(self) -> dict[str, Any]:
         r = self.run
         return {
-            "preset": r.preset, "network": dict(self.preset["network"]),
-            "network_shape": describe(self.preset["network"], self.spec),
-            "grid": {"rows": self.spec.rows, "cols": self.spec.cols, "n_features": self.spec.n_features,
-                     "n_actions": self.spec.n_actions, "diagonal_past_obstacle": self.spec.diagonal_past_obstacle},
-            "config": {k: v for k, v in self.preset.items() if k != "network"},
+            "preset": self.preset.name, "network": self.preset.network.to_dict(),
+            "network_shape": describe(self.preset.network, self.spec),
+            "grid": grid_metadata(self.spec),
+            "config": self.preset.config_dict(),
             "scenario": r.scenario, "obstacles": r.obstacles, "seed": r.seed, "layout_seed": r.layout_seed,
             "episodes_trained": self.episodes, "steps_trained": self.steps, "updates": self.learner.updates,
             "episode_budget": r.episodes, "last_eval": self.history[-1] if self.history else None,
@@ -238,9 +228,13 @@ class Trainer:
     def _resume(self, path: str) -> None:
         payload = checkpoint.load(path, self.run.device)
         meta = payload["metadata"]
-        if meta.get("network") != dict(self.preset["network"]):
+        try:
+            same = NetworkSpec.from_mapping(meta.get("network") or {}) == self.preset.network
+        except ValueError:
+            same = False
+        if not same or meta.get("grid", {}).get("n_features") != self.spec.n_features:
             raise checkpoint.CheckpointError(f"{path} holds a {meta.get('network_shape')} network; "
-                                             f"preset {self.run.preset!r} builds {describe(self.preset['network'], self.spec)}")
+                                             f"preset {self.preset.name!r} builds {describe(self.preset.network, self.spec)}")
         self.learner.online.load_state_dict(payload["state_dict"])
         if "target_state_dict" in payload and self.learner.target is not self.learner.online:
             self.learner.target.load_state_dict(payload["target_state_dict"])
@@ -266,6 +260,12 @@ class Trainer:
         if self._writer:
             self._writer.close()
         return path
+
+
+def grid_metadata(spec: GridSpec) -> dict[str, Any]:
+    """What a checkpoint records about the arena its network was built for."""
+    return {"rows": spec.rows, "cols": spec.cols, "n_features": spec.n_features, "n_actions": spec.n_actions,
+            "bits": list(spec.bits), "diagonal_past_obstacle": spec.diagonal_past_obstacle}
 
 
 def plot_accuracy(history: list[dict], path: Path, title: str = "", paper: dict[int, float] | None = None) -> None:

@@ -19,7 +19,8 @@ from pathlib import Path
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from gridnav_sim import rosutil
+from gridnav_core import interfaces as ifc
+from gridnav_core import node as plumbing
 
 from .checkpoint import CheckpointError
 from .trainer import RunSettings, Trainer
@@ -44,9 +45,9 @@ DESCRIPTIONS = {
 
 
 class TrainerNode(Node):
-    def __init__(self):
-        super().__init__("trainer")
-        p = rosutil.declare_parameters(self, "trainer.yaml", DESCRIPTIONS, dynamic=("obstacles",))
+    def __init__(self, **kwargs):
+        super().__init__("trainer", **kwargs)
+        p = plumbing.declare_parameters(self, "trainer.yaml", DESCRIPTIONS, any_type=("obstacles",))
         resume = p.resume
         if resume == "auto":
             latest = Path(p.run_dir) / "checkpoints" / "latest.pt"
@@ -58,9 +59,9 @@ class TrainerNode(Node):
         try:
             self.trainer = Trainer(run)
         except (ValueError, CheckpointError) as exc:
-            raise rosutil.ParameterError(str(exc)) from exc
+            raise plumbing.ParameterError(str(exc)) from exc
         self.interval = p.progress_interval
-        self.publisher = self.create_publisher(String, "/trainer/progress", 10)
+        self.publisher = self.create_publisher(String, ifc.TRAINER_PROGRESS.name, ifc.TRAINER_PROGRESS.pub_qos())
         self.status = 0
         self._last_report = 0.0
         self._bar = None
@@ -110,8 +111,9 @@ class TrainerNode(Node):
             self._bar.close()
         if not self.trainer.done and self.trainer.run_dir:
             path = self.trainer.save(self.trainer.run_dir / "checkpoints" / "latest.pt")
-            self.get_logger().info(f"interrupted at episode {self.trainer.episodes}; saved {path} "
-                                   "(continue with -p resume:=auto)")
+            # After Ctrl-C the context is shut down: plumbing.log prints where the logger cannot reach.
+            plumbing.log(self, f"interrupted at episode {self.trainer.episodes}; saved {path} "
+                               "(continue with -p resume:=auto)")
 
 
 def _finite(x: float):
@@ -123,7 +125,7 @@ def _json_row(row: dict) -> dict:
 
 
 def main(args=None) -> int:
-    return rosutil.run(TrainerNode, args)
+    return plumbing.run(TrainerNode, args=args)
 
 
 if __name__ == "__main__":

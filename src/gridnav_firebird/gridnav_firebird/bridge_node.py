@@ -1,12 +1,11 @@
 """firebird_bridge: absolute-heading actions in, Firebird V motor bytes out.
 
-Subscribes ``/action`` (std_msgs/UInt8, heading 0..7) and ``/robot_pose``
-(geometry_msgs/Pose2D, theta clockwise from north); publishes ``/move_done``
-(std_msgs/UInt32, moves completed, reliable + transient local, depth 1) and
-``/firebird/status`` (std_msgs/String: idle, moving, disconnected).
+Reads ``action`` (heading 0..7) and ``robot_pose``; publishes ``move_done``
+(moves completed) and ``firebird/status`` (idle, moving, disconnected): types
+and QoS in :mod:`gridnav_core.interfaces`, the table in docs/interfaces.md.
 
 Callbacks only store. One motion timer plays the plan of the current move
-(:class:`~gridnav_firebird.protocol.PlanRun`) byte by byte at its times; a
+(:class:`~gridnav_firebird.motion.PlanRun`) byte by byte at its times; a
 tick timer runs the watchdog and reads the firmware's echo; a reconnect
 timer reopens the port. All timers run on the steady clock, so the motion
 timing is wall time even under ``use_sim_time``.
@@ -15,18 +14,17 @@ timing is wall time even under ``use_sim_time``.
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 from geometry_msgs.msg import Pose2D
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String, UInt8, UInt32
+from std_msgs.msg import String, UInt32
 
-from gridnav_sim.rosutil import ParameterError, declare_parameters, run
+from gridnav_core import interfaces as ifc
+from gridnav_core.node import ParameterError, declare_parameters, log, run
 
-from . import protocol
+from . import motion, protocol
 from .link import SerialLink, SerialLinkError
 
 NODE_NAME = "firebird_bridge"
@@ -44,7 +42,7 @@ DESCRIPTIONS = {
     "byte_stop": "one-character string: the firmware's stop byte",
     "turn_time_per_45deg": "seconds of spinning that turn the robot 45 degrees",
     "drive_time_per_cell": "seconds of driving forward that cover one cell",
-    "settle_time": "seconds stopped between the turn and the drive (0: none)",
+    "pause_after_turn": "seconds stopped between the turn and the drive (0: none)",
     "min_turn_time": "turns shorter than this many seconds are skipped",
     "initial_heading": "heading at start-up, radians clockwise from north, for dead reckoning",
     "cmd_timeout": "watchdog: seconds without an action after which stop is sent (and repeated while idle)",
@@ -58,22 +56,16 @@ AIMS = ("heading", "cell_centre")
 IDLE, MOVING, DISCONNECTED = "idle", "moving", "disconnected"
 
 
-def latched_qos() -> QoSProfile:
-    """Reliable, transient local, depth 1: a late subscriber still gets the last value."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 class FirebirdBridge(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         p = declare_parameters(self, PARAMETER_FILE, DESCRIPTIONS)
         try:
-            self.byte_map = protocol.ByteMap.from_strings({c: getattr(p, f"byte_{c}") for c in protocol.COMMANDS})
-            self.calibration = protocol.Calibration(
+            self.byte_map = protocol.ByteMap.from_parameters(vars(p))
+            self.calibration = motion.Calibration(
                 turn_time_per_45deg=p.turn_time_per_45deg, drive_time_per_cell=p.drive_time_per_cell,
-                settle_time=p.settle_time, min_turn_time=p.min_turn_time, time_quantum=TIME_QUANTUM)
-            self.tracker = protocol.HeadingTracker(p.initial_heading)
+                pause_after_turn=p.pause_after_turn, min_turn_time=p.min_turn_time, time_quantum=TIME_QUANTUM)
+            self.tracker = motion.HeadingTracker(p.initial_heading)
         except protocol.ProtocolError as exc:
             raise ParameterError(f"{NODE_NAME}: {exc}") from None
         for name in ("cmd_timeout", "reconnect_period", "pose_timeout"):
@@ -91,18 +83,16 @@ class FirebirdBridge(Node):
 
         self._pending: tuple[int, float] | None = None   # (action, arrival), stored by the callback
         self._pose: tuple[float, float, float, float] | None = None   # (theta, x, y, arrival)
-        self._run: protocol.PlanRun | None = None
+        self._run: motion.PlanRun | None = None
         self._last_activity = time.monotonic()            # last action or last stop sent
         self.moves_done = 0
         self._status = None
         self._closed = False
 
-        self.pub_done = self.create_publisher(UInt32, "/move_done", latched_qos())
-        self.pub_status = self.create_publisher(String, "/firebird/status", latched_qos())
-        self.create_subscription(UInt8, "/action", self._on_action, 10)
-        # Best effort accepts a reliable publisher too; only the newest pose matters.
-        pose_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(Pose2D, "/robot_pose", self._on_pose, pose_qos)
+        self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
+        self.pub_status = self.create_publisher(String, ifc.FIREBIRD_STATUS.name, ifc.FIREBIRD_STATUS.pub_qos())
+        self.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name, self._on_action, ifc.ACTION.sub_qos())
+        self.create_subscription(Pose2D, ifc.ROBOT_POSE.name, self._on_pose, ifc.ROBOT_POSE.sub_qos())
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._motion_timer = self.create_timer(1.0, self._on_motion_timer, clock=steady, autostart=False)
@@ -119,10 +109,10 @@ class FirebirdBridge(Node):
         self._try_connect()
 
     # ------------------------------------------------------------ callbacks
-    def _on_action(self, msg: UInt8) -> None:
+    def _on_action(self, msg) -> None:
         now = time.monotonic()
         try:
-            action = protocol.check_action(msg.data)
+            action = motion.check_action(msg.data)
         except protocol.ProtocolError as exc:
             self.get_logger().error(f"refused: {exc}", throttle_duration_sec=1.0)
             return
@@ -168,10 +158,10 @@ class FirebirdBridge(Node):
         if self.params.aim == "cell_centre" and source == "pose":
             position = self._pose[1], self._pose[2]
             source = f"pose at ({position[0]:.2f}, {position[1]:.2f})"
-        plan = protocol.plan_move(heading, action, self.calibration, self.byte_map, position)
+        plan = motion.plan_move(heading, action, self.calibration, self.byte_map, position)
         self.tracker.reset(plan.start_heading)
         self.tracker.apply(plan)
-        self._run = protocol.PlanRun(plan, now)
+        self._run = motion.PlanRun(plan, now)
         self._set_status(MOVING)
         self.get_logger().info(
             f"move {self.moves_done + 1}: action {action} from heading {math.degrees(heading):.1f} deg ({source}): "
@@ -271,7 +261,7 @@ class FirebirdBridge(Node):
         return ", ".join(f"{c} {getattr(self.byte_map, c)!r}" for c in protocol.COMMANDS)
 
     def close(self) -> None:
-        """Stop the robot on the way out (rosutil.run calls this before destroy_node)."""
+        """Stop the robot on the way out (gridnav_core.node.run calls this before destroy_node)."""
         self._closed = True
         self._run = None
         self._pending = None
@@ -284,15 +274,11 @@ class FirebirdBridge(Node):
         self.link.close()
 
     def _say(self, text: str, error: bool = False) -> None:
-        # After Ctrl-C the context is shut down and the logger cannot reach /rosout: print instead.
-        if self.context.ok():
-            (self.get_logger().error if error else self.get_logger().info)(text)
-        else:
-            print(f"[{'ERROR' if error else 'INFO'}] [{NODE_NAME}]: {text}", file=sys.stderr, flush=True)
+        log(self, text, error)
 
 
 def main(args=None) -> int:
-    return run(FirebirdBridge, args)
+    return run(FirebirdBridge, args=args)
 
 
 if __name__ == "__main__":

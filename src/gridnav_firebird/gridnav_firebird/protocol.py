@@ -1,43 +1,24 @@
-"""The Firebird V 2560 stock serial protocol, as motion plans. No ROS, no serial.
+"""The Firebird V 2560 stock serial protocol: which byte means what, and the echo. No ROS, no serial.
 
 The stock NEX Robotics serial firmware (9600 baud 8N1) takes single ASCII
 bytes laid out like a numeric keypad: ``8`` forward, ``2`` back, ``4`` spin
 left, ``6`` spin right, ``5`` stop. A byte sets the motor direction and holds
-it until the next byte; the firmware echoes every byte it receives. Motion is
-therefore open loop: the bridge sends a byte, waits, and sends the next.
-
-An action is an absolute heading ``k`` in 0..7 (N, NE, E, SE, S, SW, W, NW,
-clockwise from north, i.e. ``k * pi / 4`` radians clockwise). A move is:
-
-1. spin the shortest way to the heading (``right`` is clockwise), for the
-   time the angle takes at ``turn_time_per_45deg``;
-2. stop for ``settle_time`` (so the drive starts from rest, not mid-spin);
-3. drive forward one cell (1.41 cells on a diagonal) at ``drive_time_per_cell``;
-4. stop.
-
-A robot drifts, so its heading is rarely exactly one of the 8 directions.
-The turn is the *measured* angle to the target, not a multiple of 45 degrees:
-its duration is proportional to the angle and rounded to ``time_quantum``
-(the resolution of the timers that play the plan; 10 ms is under 1 degree at
-typical spin rates). A turn shorter than ``min_turn_time`` is skipped: the
-geared motors barely move on such a pulse, so it would only add noise. An
-exact 180-degree turn goes clockwise (``right``), so the choice is repeatable.
+it until the next byte; the firmware echoes every byte it receives. The
+bridge (:mod:`gridnav_firebird.bridge_node`) and the robot's emulator
+(:mod:`gridnav_firebird.emulator`) both read the map from here; how a move
+becomes timed bytes is :mod:`gridnav_firebird.motion`.
 """
 
 from __future__ import annotations
 
-import math
-import operator
 from dataclasses import dataclass
-from typing import Mapping, NamedTuple
-
-N_ACTIONS = 8
-STEP = 2.0 * math.pi / N_ACTIONS  # 45 degrees
-DIAGONAL_CELLS = 1.41  # the paper's diagonal length (eq. 6), not sqrt(2)
+from typing import Mapping
 
 COMMANDS = ("forward", "back", "left", "right", "stop")
 # The stock firmware's keypad bytes.
 STOCK_BYTES = {"forward": "8", "back": "2", "left": "4", "right": "6", "stop": "5"}
+BRIDGE_FILE = "firebird.yaml"       # the bridge's parameters hold the byte map (byte_forward, ...)
+BRIDGE_NODE = "firebird_bridge"
 
 
 class ProtocolError(ValueError):
@@ -93,206 +74,16 @@ class ByteMap:
                 return name
         return None
 
-
-@dataclass(frozen=True)
-class Calibration:
-    """How long the robot takes to turn and to drive (seconds; see config/firebird.yaml)."""
-
-    turn_time_per_45deg: float
-    drive_time_per_cell: float
-    settle_time: float = 0.0
-    min_turn_time: float = 0.0
-    time_quantum: float = 0.01
-
-    def __post_init__(self):
-        for name in ("turn_time_per_45deg", "drive_time_per_cell", "time_quantum"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ProtocolError(f"calibration {name} must be a positive number of seconds, got {value!r}")
-        for name in ("settle_time", "min_turn_time"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ProtocolError(f"calibration {name} must be zero or more seconds, got {value!r}")
-
-    def quantize(self, seconds: float) -> float:
-        """``seconds`` rounded to the nearest multiple of ``time_quantum``."""
-        q = self.time_quantum
-        return round(round(seconds / q) * q, 9)
-
-
-class Segment(NamedTuple):
-    """Send ``byte``, then wait ``duration`` seconds before the next segment."""
-
-    byte: bytes
-    duration: float
-
-
-@dataclass(frozen=True)
-class Plan:
-    """The timed bytes of one move, and what the move does."""
-
-    action: int
-    segments: tuple[Segment, ...]
-    turn: float           # radians actually commanded, clockwise positive
-    distance: float       # cells driven
-    start_heading: float  # radians clockwise from north, in [0, 2 pi)
-    end_heading: float    # dead-reckoned heading after the move
-
-    @property
-    def duration(self) -> float:
-        return sum(s.duration for s in self.segments)
-
-    @property
-    def bytes(self) -> bytes:
-        return b"".join(s.byte for s in self.segments)
-
-
-def check_action(action) -> int:
-    """``action`` as an int in 0..7, or a ProtocolError that says what is wrong."""
-    if isinstance(action, bool):
-        raise ProtocolError(f"action must be an integer heading 0..{N_ACTIONS - 1}, got the bool {action!r}")
-    try:
-        value = operator.index(action)
-    except TypeError:
-        raise ProtocolError(f"action must be an integer heading 0..{N_ACTIONS - 1}, "
-                            f"got {type(action).__name__} {action!r}") from None
-    if not 0 <= value < N_ACTIONS:
-        raise ProtocolError(f"action {value} out of range: headings are 0..{N_ACTIONS - 1} "
-                            "(N, NE, E, SE, S, SW, W, NW)")
-    return value
-
-
-def normalize(heading: float) -> float:
-    """A heading in [0, 2 pi); ProtocolError if it is not a finite number."""
-    if isinstance(heading, bool) or not isinstance(heading, (int, float)) or not math.isfinite(heading):
-        raise ProtocolError(f"heading must be a finite number of radians, got {heading!r}")
-    value = math.fmod(float(heading), 2.0 * math.pi)
-    if value < 0:
-        value += 2.0 * math.pi
-    return 0.0 if value >= 2.0 * math.pi else value
-
-
-def action_heading(action: int) -> float:
-    """The heading of an action, radians clockwise from north."""
-    return check_action(action) * STEP
-
-
-def turn_angle(heading: float, target: float) -> float:
-    """The shortest signed turn from ``heading`` to ``target``, clockwise positive, in (-pi, pi].
-
-    An exact half turn is +pi (clockwise).
-    """
-    delta = math.fmod(normalize(target) - normalize(heading), 2.0 * math.pi)
-    if delta <= -math.pi:
-        delta += 2.0 * math.pi
-    elif delta > math.pi:
-        delta -= 2.0 * math.pi
-    # fmod leaves -pi for a half turn the other way round; make it repeatable.
-    if math.isclose(abs(delta), math.pi, abs_tol=1e-9):
-        delta = math.pi
-    return delta
-
-
-def aim_at_cell_centre(position: tuple[float, float], action: int) -> tuple[float, float]:
-    """Heading and distance from ``position`` (x column, y row, in cells) to the centre of the
-    cell that ``action`` leads to from the cell holding ``position``.
-
-    Aiming at the next cell's centre, rather than driving along the action's heading, takes
-    out the sideways drift that the previous moves left: the robot is back on the grid's
-    lines after every move.
-    """
-    x, y = position
-    heading = action_heading(action)
-    target_x = math.floor(x) + 0.5 + round(math.sin(heading))
-    target_y = math.floor(y) + 0.5 - round(math.cos(heading))
-    dx, dy = target_x - x, target_y - y
-    return normalize(math.atan2(dx, -dy)), math.hypot(dx, dy)
-
-
-def plan_move(heading: float, action, calibration: Calibration, byte_map: ByteMap = ByteMap(),
-              position: tuple[float, float] | None = None) -> Plan:
-    """The timed bytes that turn the robot from ``heading`` to ``action``'s heading and drive one cell.
-
-    With ``position`` (the robot's measured x column, y row in cells), the turn and the drive
-    aim at the centre of the action's cell instead (:func:`aim_at_cell_centre`).
-    """
-    action = check_action(action)
-    start = normalize(heading)
-    if position is not None:
-        target_heading, distance = aim_at_cell_centre(position, action)
-    else:
-        target_heading, distance = action * STEP, (DIAGONAL_CELLS if action % 2 else 1.0)
-    angle = turn_angle(start, target_heading)
-    turn_time = calibration.quantize(abs(angle) / STEP * calibration.turn_time_per_45deg)
-    segments: list[Segment] = []
-    turned = 0.0
-    if turn_time > 0 and turn_time >= calibration.min_turn_time:
-        segments.append(Segment(byte_map.right if angle > 0 else byte_map.left, turn_time))
-        # What the robot turns in the rounded time: the dead-reckoned heading follows it.
-        turned = math.copysign(turn_time / calibration.turn_time_per_45deg * STEP, angle)
-        settle = calibration.quantize(calibration.settle_time)
-        if settle > 0:
-            segments.append(Segment(byte_map.stop, settle))
-    segments.append(Segment(byte_map.forward, calibration.quantize(distance * calibration.drive_time_per_cell)))
-    segments.append(Segment(byte_map.stop, 0.0))
-    return Plan(action, tuple(segments), turned, distance, start, normalize(start + turned))
-
-
-class HeadingTracker:
-    """Dead reckoning of the heading when no pose is available: the plans' turns, added up."""
-
-    def __init__(self, heading: float = 0.0):
-        self._heading = normalize(heading)
-
-    @property
-    def heading(self) -> float:
-        return self._heading
-
-    def reset(self, heading: float) -> None:
-        """A measured heading (e.g. a fresh pose) replaces the estimate."""
-        self._heading = normalize(heading)
-
-    def apply(self, plan: Plan) -> float:
-        """The heading after ``plan`` was carried out from the current estimate."""
-        self._heading = normalize(self._heading + plan.turn)
-        return self._heading
-
-
-class PlanRun:
-    """Plays a plan against a clock: which bytes are due now, and when the next one is.
-
-    ``due(now)`` returns every byte whose time has come (in order, so a late
-    call still sends them all and never skips the final stop).
-    """
-
-    def __init__(self, plan: Plan, start: float):
-        self.plan = plan
-        self.start = start
-        times, t = [], start
-        for segment in plan.segments:
-            times.append(t)
-            t += segment.duration
-        self._times = times
-        self._next = 0
-
-    @property
-    def done(self) -> bool:
-        return self._next >= len(self._times)
-
-    @property
-    def next_time(self) -> float | None:
-        return None if self.done else self._times[self._next]
-
-    @property
-    def end_time(self) -> float:
-        return self._times[-1]
-
-    def due(self, now: float) -> list[bytes]:
-        out = []
-        while not self.done and self._times[self._next] <= now + 1e-9:
-            out.append(self.plan.segments[self._next].byte)
-            self._next += 1
-        return out
+    @classmethod
+    def from_parameters(cls, params: Mapping | None = None) -> "ByteMap":
+        """From the bridge's ``byte_*`` parameters (default: ``config/firebird.yaml``'s)."""
+        if params is None:
+            from gridnav_core import config
+            params = config.ros_parameters(BRIDGE_FILE, BRIDGE_NODE)
+        missing = [f"byte_{c}" for c in COMMANDS if f"byte_{c}" not in params]
+        if missing:
+            raise ProtocolError(f"the bridge's parameters lack {', '.join(missing)}")
+        return cls.from_strings({c: params[f"byte_{c}"] for c in COMMANDS})
 
 
 class EchoChecker:

@@ -26,9 +26,10 @@ import cv2
 import numpy as np
 import yaml
 
-from gridnav_sim import config as _config
+from gridnav_core import config as _config
 
-from .extractor import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, Detection, GridExtractor, PerceptionConfig
+from .extractor import Detection, GridExtractor
+from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, PerceptionConfig
 
 GRID_BGR = (255, 255, 0)       # cyan: the calibrated grid
 OBSTACLE_BGR = (0, 255, 255)   # yellow: cells with the obstacle bit

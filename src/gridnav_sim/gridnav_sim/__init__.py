@@ -1,11 +1,14 @@
-"""gridnav_sim: the paper's grid-world simulator (pure Python + numpy), its
-gymnasium environment ``GridNav-v0``, the optimal planner and the renderer.
-Importing the package registers ``GridNav-v0``. Only the ROS side (``sim_node``,
-``bringup``, ``rosutil``) imports rclpy."""
+"""gridnav_sim: the simulator. The paper's grid world (``world``, ``vector``: one and N
+environments; ``layouts``: the scenarios; ``planner``: the optimal path), its gymnasium
+environment ``GridNav-v0`` (``env``), the overhead picture (``render``), the physical arena
+model (``physical``), the arenas of the sim node (``arena``) and the node itself
+(``sim_node``, the only module that imports rclpy). The rules themselves are the grid-world
+contract of ``gridnav_core.gridworld``. Importing the package registers ``GridNav-v0``."""
 
 import gymnasium as _gym
 
-from .model import GridSpec, Layout, LayoutError
+from gridnav_core.gridworld import GridSpec, Layout, LayoutError
+
 from .planner import UnsolvableLayout, plan
 
 ENV_ID = "GridNav-v0"

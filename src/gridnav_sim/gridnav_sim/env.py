@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .layouts import LayoutSampler
-from .model import GridSpec
+from gridnav_core.gridworld import GridSpec
 from .planner import plan
 from .render import ArenaRenderer
 from .world import GridWorld

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import GridSpec
+from gridnav_core.gridworld import GridSpec
 
 
 class LayoutSampler:

@@ -14,7 +14,7 @@ from typing import Iterable
 
 import numpy as np
 
-from .model import Cell, GridSpec, LayoutError
+from gridnav_core.gridworld import Cell, GridSpec, LayoutError
 
 
 class UnsolvableLayout(LayoutError):

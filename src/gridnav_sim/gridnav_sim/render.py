@@ -17,8 +17,8 @@ from typing import Iterable, Mapping
 import cv2
 import numpy as np
 
-from . import config as _config
-from .model import Cell, GridSpec
+from gridnav_core import config as _config
+from gridnav_core.gridworld import Cell, GridSpec
 
 
 @dataclass(frozen=True)

@@ -1,25 +1,26 @@
 """sim: the arena, its overhead camera and the robot in one node, standing in for the real arena.
 
-Publishes ``/camera/image_raw`` (sensor_msgs/Image, bgr8 640x512, reliable,
-keep last 1) from a timer at ``camera_rate``: what an overhead camera sees.
-The episodes' layouts come from :class:`~gridnav_sim.layouts.LayoutSampler`.
+Publishes ``camera/image_raw`` from a timer at ``camera_rate``: what an
+overhead camera sees. The episodes' layouts come from
+:class:`~gridnav_sim.layouts.LayoutSampler`. Topic types and QoS are those of
+:mod:`gridnav_core.interfaces` (docs/interfaces.md).
 
-- ``mode: direct``: subscribes ``/action`` (std_msgs/UInt8) and moves the
-  robot one grid step by :meth:`GridSpec.transition` (animated over
-  ``move_duration``), then publishes ``/move_done`` (std_msgs/UInt32, moves
-  so far; reliable, transient local, depth 1) as the bridge does.
-- ``mode: serial``: opens a :class:`~gridnav_sim.firebird_emulator.FirmwareEmulator`
+- ``mode: direct``: takes ``action`` and moves the robot one grid step by
+  :meth:`GridSpec.transition` (:class:`~gridnav_sim.arena.GridArena`,
+  animated over ``move_duration``), then publishes ``move_done`` as the
+  bridge does.
+- ``mode: serial``: opens a :class:`~gridnav_firebird.emulator.FirmwareEmulator`
   pseudo-terminal (printed as ``serial port: /dev/pts/N`` on stdout and
-  latched on ``/sim/serial_port``, std_msgs/String), reads it from a timer at
-  ``poll_rate`` and moves the robot model only by the motor bytes that
-  arrive (:class:`~gridnav_sim.arena.ContinuousArena`).
+  latched on ``sim/serial_port``), reads it from a timer at ``poll_rate`` and
+  moves the robot model only by the motor bytes that arrive
+  (:class:`~gridnav_sim.physical.arena.ContinuousArena`).
 
-Each finished episode goes out on ``/sim/episode`` (std_msgs/String, one
-JSON object, reliable, transient local, depth 100). ``/reset``
-(std_srvs/Trigger) starts a new episode. ``/sim/pose`` (geometry_msgs/Pose2D)
-and ``/sim/grid_state`` (std_msgs/UInt8MultiArray, 8x10x3 like perception's)
-are the ground truth of each frame, for tests only: the pose as drawn, and
-the state of the cell that holds its centre.
+Both arenas have one interface (:class:`~gridnav_sim.arena.Arena`); the mode
+only decides where the input comes from. Each finished episode goes out on
+``sim/episode`` (one JSON object). ``reset`` (std_srvs/Trigger) starts a new
+episode. ``sim/pose`` and ``sim/grid_state`` are the ground truth of each
+frame, for tests only: the pose as drawn, and the state of the cell that holds
+its centre.
 
 Callbacks only store (the action, a refusal); timers act. The reset service
 acts at once, since it must answer with the new episode.
@@ -27,10 +28,8 @@ acts at once, since it must answer with the new episode.
 
 from __future__ import annotations
 
-import array
 import json
 import math
-import sys
 import time
 
 import cv2
@@ -38,25 +37,24 @@ import numpy as np
 from geometry_msgs.msg import Pose2D
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from std_msgs.msg import String, UInt8, UInt8MultiArray, UInt32
-from std_srvs.srv import Trigger
+from std_msgs.msg import String, UInt32
 
-from . import image_codec
-from .arena import ArenaBusy, ContinuousArena, EpisodeRecord, GridArena, WorldConfig
-from .camera import CameraModel, CameraNoise, marker_discs
-from .firebird_emulator import FirmwareEmulator
+from gridnav_core import image, interfaces as ifc
+from gridnav_core.gridworld import GridSpec
+from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, require, run, throttled
+from gridnav_firebird.emulator import FirmwareEmulator
+
+from .arena import WORLDS, Arena, ArenaBusy, EpisodeRecord, GridArena
 from .layouts import LayoutSampler
-from .model import BITS_PER_CELL, GridSpec
+from .physical.arena import ContinuousArena, WorldConfig
+from .physical.camera import CameraModel, CameraNoise, marker_discs
 from .planner import plan
 from .render import ArenaRenderer
-from .rosutil import ParameterError, declare_parameters, run, state_layout
 
 NODE_NAME = "sim"
 PARAMETER_FILE = "sim.yaml"
 MODES = ("direct", "serial")
-WORLDS = {"grid": "ideal", "physical": "physical"}   # the node's world -> config/arena.yaml's set
 
 DESCRIPTIONS = {
     "scenario": "scenario of Tables II-IV: fixed-fixed, fixed-dynamic or dynamic-dynamic",
@@ -76,25 +74,70 @@ DESCRIPTIONS = {
 }
 
 
-def latched_qos(depth: int = 1) -> QoSProfile:
-    """Reliable, transient local: a late subscriber still gets the last ``depth`` messages."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+class _ActionInput:
+    """Direct mode: ``action`` messages, stored by the callback and played by the tick."""
+
+    def __init__(self, node: "SimNode"):
+        self.node = node
+        self.pending: int | None = None
+        node.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name, self._on_action, ifc.ACTION.sub_qos())
+
+    def _on_action(self, msg) -> None:
+        node, action = self.node, int(msg.data)
+        if not 0 <= action < node.spec.n_actions:
+            node.refuse("range", f"refused action {action}: out of range, headings are 0..{node.spec.n_actions - 1} "
+                        f"({', '.join(node.spec.headings)})", error=True)
+        elif node.arena.done:
+            node.refuse("over", f"refused action {action}: episode {node.arena.episode} is over; "
+                        "the next starts on /reset or by auto_reset")
+        elif node.arena.busy or self.pending is not None:
+            node.refuse("busy", f"refused action {action}: a move is in progress; wait for /move_done")
+        else:
+            self.pending = action
+
+    def feed(self, now: float, arena: GridArena) -> None:
+        if self.pending is not None:
+            action, self.pending = self.pending, None
+            try:
+                arena.act(now, action)
+            except ArenaBusy as exc:  # the episode ended or was reset since the callback
+                self.node.refuse("busy", f"refused action {action}: {exc}")
+
+    def clear(self) -> None:
+        self.pending = None
+
+    def close(self) -> None:
+        pass
 
 
-def image_qos() -> QoSProfile:
-    """Reliable, keep last 1, volatile: perception's subscription (1 MB frames need reliable here)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+class _SerialInput:
+    """Serial mode: motor bytes on the emulated firmware's pseudo-terminal, stamped by the read."""
 
+    def __init__(self, node: "SimNode"):
+        self.emulator = FirmwareEmulator()
+        self.device_path = self.emulator.device_path
+        pub = node.create_publisher(String, ifc.SIM_SERIAL_PORT.name, ifc.SIM_SERIAL_PORT.pub_qos())
+        pub.publish(String(data=self.device_path))
+        print(f"serial port: {self.device_path}", flush=True)
+
+    def feed(self, now: float, arena: ContinuousArena) -> None:
+        for stamp, command in self.emulator.poll(now):
+            arena.command(stamp, command)
+
+    def clear(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.emulator.close()
 
 
 class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        p = declare_parameters(self, PARAMETER_FILE, DESCRIPTIONS, dynamic=("obstacles",))
+        p = declare_parameters(self, PARAMETER_FILE, DESCRIPTIONS, any_type=("obstacles",))
         self.params = p
         self._check(p)
+        self.throttle = LogThrottle(p.log_throttle_s)
         cv2.setNumThreads(1)  # small images; worker threads only add jitter on shared cores
         self.spec = GridSpec.from_config()
         try:
@@ -104,70 +147,66 @@ class SimNode(Node):
         seed = None if p.seed < 0 else p.seed
         self.sampler = LayoutSampler(self.spec, p.scenario, obstacles, p.layout_seed, seed)
         robot_seed, camera_seed = np.random.SeedSequence(seed).spawn(2)
-        world_set = WORLDS[p.world]
-        self.camera = CameraModel(CameraNoise.from_config(world_set), seed=camera_seed)
+        self.camera = CameraModel(CameraNoise.from_config(p.world), seed=camera_seed)
         self.renderer = ArenaRenderer(self.spec)
         self.scale = p.time_scale
         self.pause_s = max(p.reset_pause / self.scale, 3.0 / p.camera_rate)
-        self.throttle = p.log_throttle_s
         now = time.monotonic()
-        self.emulator: FirmwareEmulator | None = None
         if p.mode == "serial":
-            self.arena = ContinuousArena(self.spec, WorldConfig.from_config(world_set), seed=robot_seed,
-                                         time_scale=self.scale, start_time=now)
+            self.arena: Arena = ContinuousArena(self.spec, WorldConfig.from_config(p.world), seed=robot_seed,
+                                                time_scale=self.scale, start_time=now)
         else:
             self.arena = GridArena(self.spec, p.move_duration / self.scale, label=p.world)
-        self.layout = state_layout(self.spec.rows, self.spec.cols)
         self.episodes = 0              # episodes started
         self.finished = 0              # episodes ended
         self.moves_done = 0            # direct mode: the /move_done count
-        self._pending: int | None = None   # direct mode: an accepted action, stored by the callback
         self._reset_at: float | None = None
         self._last_frame = now
         self._closed = False
+        # The sim is the robot here: when its supervisor dies, it stays this long (seconds) so the
+        # bridge's parting stop byte still reaches its serial line, as it would a real robot's.
+        self.orphan_grace_s = 1.0 if p.mode == "serial" else 0.0
 
-        self.pub_image = self.create_publisher(Image, "/camera/image_raw", image_qos())
-        self.pub_pose = self.create_publisher(Pose2D, "/sim/pose", 10)
-        self.pub_state = self.create_publisher(UInt8MultiArray, "/sim/grid_state", 10)
-        self.pub_episode = self.create_publisher(String, "/sim/episode", latched_qos(100))
-        self.create_service(Trigger, "/reset", self._on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pub_image = self.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
+        self.pub_pose = self.create_publisher(Pose2D, ifc.SIM_POSE.name, ifc.SIM_POSE.pub_qos())
+        self.pub_state = self.create_publisher(ifc.SIM_GRID_STATE.msg_type, ifc.SIM_GRID_STATE.name,
+                                               ifc.SIM_GRID_STATE.pub_qos())
+        self.pub_episode = self.create_publisher(String, ifc.SIM_EPISODE.name, ifc.SIM_EPISODE.pub_qos())
+        self.pub_done = None
+        self.create_service(ifc.RESET.srv_type, ifc.RESET.name, self._on_reset)
         if p.mode == "direct":
-            self.pub_done = self.create_publisher(UInt32, "/move_done", latched_qos())
-            self.create_subscription(UInt8, "/action", self._on_action, 10)
+            self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
             self.pub_done.publish(UInt32(data=0))  # latched baseline, as the bridge's
+            self.input = _ActionInput(self)
         else:
-            self.emulator = FirmwareEmulator()
-            self.pub_port = self.create_publisher(String, "/sim/serial_port", latched_qos())
-            self.pub_port.publish(String(data=self.emulator.device_path))
-            print(f"serial port: {self.emulator.device_path}", flush=True)
+            self.input = _SerialInput(self)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p.poll_rate, self._on_tick, clock=steady)
         self.create_timer(1.0 / p.camera_rate, self._on_frame, clock=steady)
+        source = (f"serial port {self.input.device_path}" if p.mode == "serial" else "actions on /action")
         self.get_logger().info(
             f"sim: mode {p.mode}, world {p.world}, scenario {p.scenario} with {obstacles} obstacles, "
-            f"camera {p.camera_rate:g} Hz, time scale {self.scale:g}"
-            + (f"; serial port {self.emulator.device_path}" if self.emulator else "; actions on /action"))
+            f"camera {p.camera_rate:g} Hz, time scale {self.scale:g}; {source}")
         self._start_episode(now)
 
     @staticmethod
     def _check(p) -> None:
-        if p.mode not in MODES:
-            raise ParameterError(f"{NODE_NAME}: mode must be one of {', '.join(MODES)}, got {p.mode!r}")
-        if p.world not in WORLDS:
-            raise ParameterError(f"{NODE_NAME}: world must be one of {', '.join(WORLDS)}, got {p.world!r}")
+        require(p.mode in MODES, NODE_NAME, f"mode must be one of {', '.join(MODES)}, got {p.mode!r}")
+        require(p.world in WORLDS, NODE_NAME, f"world must be one of {', '.join(WORLDS)}, got {p.world!r}")
         for name in ("camera_rate", "time_scale", "poll_rate", "log_throttle_s"):
             value = getattr(p, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ParameterError(f"{NODE_NAME}: {name} must be a positive number, got {value}")
+            require(math.isfinite(value) and value > 0, NODE_NAME, f"{name} must be a positive number, got {value}")
         for name in ("reset_pause", "move_duration"):
             value = getattr(p, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"{NODE_NAME}: {name} must be a number of seconds >= 0, got {value}")
-        if p.poll_rate < 100:
-            raise ParameterError(f"{NODE_NAME}: poll_rate must be at least 100 Hz (the bridge times bytes "
-                                 f"to 10 ms), got {p.poll_rate:g}")
-        if p.max_episodes < 0:
-            raise ParameterError(f"{NODE_NAME}: max_episodes must be 0 (no limit) or more, got {p.max_episodes}")
+            require(math.isfinite(value) and value >= 0, NODE_NAME,
+                    f"{name} must be a number of seconds >= 0, got {value}")
+        require(p.poll_rate >= 100, NODE_NAME,
+                f"poll_rate must be at least 100 Hz (the bridge times bytes to 10 ms), got {p.poll_rate:g}")
+        require(p.max_episodes >= 0, NODE_NAME, f"max_episodes must be 0 (no limit) or more, got {p.max_episodes}")
+
+    def refuse(self, kind: str, text: str, error: bool = False) -> None:
+        """A refused input: at most one line per kind and log_throttle_s."""
+        throttled(self, self.throttle, kind, text, error)
 
     # ------------------------------------------------------------ episodes
     def _start_episode(self, now: float) -> dict:
@@ -177,7 +216,7 @@ class SimNode(Node):
         optimal = plan(self.spec, start, obstacles).cost
         self.episodes += 1
         self.arena.start(now, self.episodes, start, obstacles, optimal)
-        self._pending = None
+        self.input.clear()
         self._reset_at = None
         layout = {"episode": self.episodes, "start": list(start), "obstacles": sorted(map(list, obstacles)),
                   "optimal_cost": optimal}
@@ -204,51 +243,22 @@ class SimNode(Node):
         response.message = json.dumps(layout)
         return response
 
-    # ----------------------------------------------------------- callbacks
-    def _on_action(self, msg: UInt8) -> None:
-        action = int(msg.data)
-        if not 0 <= action < self.spec.n_actions:
-            self.get_logger().error(f"refused action {action}: out of range, headings are "
-                                    f"0..{self.spec.n_actions - 1} ({', '.join(self.spec.headings)})",
-                                    throttle_duration_sec=self.throttle)
-            return
-        if self.arena.done:
-            self.get_logger().warning(f"refused action {action}: episode {self.arena.episode} is over; "
-                                      "the next starts on /reset or by auto_reset", throttle_duration_sec=self.throttle)
-            return
-        if self.arena.busy or self._pending is not None:
-            self.get_logger().warning(f"refused action {action}: a move is in progress; wait for /move_done",
-                                      throttle_duration_sec=self.throttle)
-            return
-        self._pending = action
-
     # -------------------------------------------------------------- timers
     def _on_tick(self) -> None:
         now = time.monotonic()
-        if self.emulator is not None:
-            for stamp, command in self.emulator.poll(now):
-                self.arena.command(stamp, command)
-        elif self._pending is not None:
-            action, self._pending = self._pending, None
-            try:
-                self.arena.act(now, action)
-            except ArenaBusy as exc:  # the episode ended or was reset since the callback
-                self.get_logger().warning(f"refused action {action}: {exc}", throttle_duration_sec=self.throttle)
+        self.input.feed(now, self.arena)
         self._advance(now)
         if self._reset_at is not None and now >= self._reset_at:
             self._start_episode(now)
 
     def _advance(self, now: float) -> None:
-        """Move the world on to ``now``; publish a finished move (direct) and a finished episode."""
-        if self.emulator is not None:
-            record = self.arena.advance(now)
-        else:
-            finished, record = self.arena.advance(now)
-            if finished:
-                self.moves_done += 1
-                self.pub_done.publish(UInt32(data=self.moves_done))
-        if record is not None:
-            self._finish_episode(record, now)
+        """Move the world on to ``now``; publish finished moves (direct mode) and a finished episode."""
+        step = self.arena.advance(now)
+        if step.moves:
+            self.moves_done += step.moves
+            self.pub_done.publish(UInt32(data=self.moves_done))
+        if step.record is not None:
+            self._finish_episode(step.record, now)
 
     def _on_frame(self) -> None:
         now = time.monotonic()
@@ -261,28 +271,27 @@ class SimNode(Node):
         msg = Image()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "arena_camera"
-        image_codec.fill(msg, cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), "bgr8")
+        image.fill(msg, cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), "bgr8")
         self.pub_image.publish(msg)
         theta = math.remainder(pose.heading, 2 * math.pi)   # (-pi, pi], like perception's
         self.pub_pose.publish(Pose2D(x=float(pose.x), y=float(pose.y), theta=float(theta)))
-        state = UInt8MultiArray(layout=self.layout)
-        state.data = array.array("B", self.arena.shown_state().tobytes())
-        self.pub_state.publish(state)
+        spec = self.spec
+        self.pub_state.publish(ifc.state_message(self.arena.shown_state(), spec.rows, spec.cols, spec.bits_per_cell))
 
     # ------------------------------------------------------------ shutdown
     def close(self) -> None:
-        """Close the pseudo-terminal (the bridge sees the cable pulled); rosutil.run calls this."""
+        """Close the pseudo-terminal (the bridge sees the cable pulled); gridnav_core.node.run calls this."""
         if self._closed:
             return
         self._closed = True
-        if self.emulator is not None:
-            path = self.emulator.device_path
-            self.emulator.close()
-            print(f"[INFO] [{NODE_NAME}]: closed serial port {path}", file=sys.stderr, flush=True)
+        path = getattr(self.input, "device_path", None)
+        self.input.close()
+        if path:
+            log(self, f"closed serial port {path}")
 
 
 def main(args=None) -> int:
-    return run(SimNode, args)
+    return run(SimNode, args=args)
 
 
 if __name__ == "__main__":

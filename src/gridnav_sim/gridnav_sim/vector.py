@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gridnav_core.gridworld import GridSpec
+
 from .layouts import LayoutSampler
-from .model import AGENT_BIT, BITS_PER_CELL, GOAL_BIT, OBSTACLE_BIT, GridSpec
 from .planner import cost_to_goal
 
 
@@ -76,10 +77,12 @@ class VectorGridWorld:
         self._n_actions = acts
 
         self.obs = np.zeros((n, spec.n_features), dtype=dtype)
-        self._obs3 = self.obs.reshape(n, cells, BITS_PER_CELL)
-        self._obs3[:, self._is_goal, GOAL_BIT] = 1
+        self._bits = k = spec.bits_per_cell
+        self._agent_bit, self._obstacle_bit = spec.agent_bit, spec.obstacle_bit
+        self._obs3 = self.obs.reshape(n, cells, k)
+        self._obs3[:, self._is_goal, spec.goal_bit] = 1
         self._obs_flat = self.obs.reshape(-1)
-        self._obs_base = np.arange(n) * spec.n_features + AGENT_BIT
+        self._obs_base = np.arange(n) * spec.n_features + spec.agent_bit
         self.cell = np.zeros(n, dtype=np.int64)
         self.obstacle_mask = np.zeros((n, cells), dtype=bool)
         self._mask_flat = self.obstacle_mask.reshape(-1)
@@ -112,9 +115,9 @@ class VectorGridWorld:
     def _set_rows(self, rows, agent, mask) -> None:
         self.obstacle_mask[rows] = mask
         self.cell[rows] = agent
-        self._obs3[rows, :, OBSTACLE_BIT] = mask
-        self._obs3[rows, :, AGENT_BIT] = 0
-        self._obs3[rows, agent, AGENT_BIT] = 1
+        self._obs3[rows, :, self._obstacle_bit] = mask
+        self._obs3[rows, :, self._agent_bit] = 0
+        self._obs3[rows, agent, self._agent_bit] = 1
         self.steps[rows] = 0
         self.ep_cost[rows] = 0.0
         self.ep_return[rows] = 0.0
@@ -147,8 +150,8 @@ class VectorGridWorld:
             collision &= self.active
             success &= self.active
 
-        self._obs_flat[self._obs_base + BITS_PER_CELL * self.cell] = 0
-        self._obs_flat[self._obs_base + BITS_PER_CELL * nxt] = 1
+        self._obs_flat[self._obs_base + self._bits * self.cell] = 0
+        self._obs_flat[self._obs_base + self._bits * nxt] = 1
         self.cell = nxt
         self.steps += self.active
         self.ep_cost += self._move_cost[actions] * self.active

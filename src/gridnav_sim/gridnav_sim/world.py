@@ -11,7 +11,7 @@ from typing import Iterable
 
 import numpy as np
 
-from .model import Cell, GridSpec
+from gridnav_core.gridworld import Cell, GridSpec
 
 
 @dataclass(frozen=True)

@@ -1,18 +1,16 @@
 """The robot side of the Firebird V serial link, on a pseudo-terminal. No ROS.
 
 What the stock NEX Robotics serial firmware does with the bytes it receives,
-so that the bridge (``gridnav_firebird``) can drive a simulated robot through
-a real serial device: :class:`FirmwareEmulator` opens a pty pair, exposes
-the slave path (``/dev/pts/N``) for the bridge to open as its ``port``, echoes
-every byte back like the firmware, and decodes the bytes into timestamped
-motor commands (``forward``, ``back``, ``left``, ``right``, ``stop``). The sim
-node polls it and integrates the motion; no kinematics here.
+so that the bridge can drive a simulated robot through a real serial device:
+:class:`FirmwareEmulator` opens a pty pair, exposes the slave path
+(``/dev/pts/N``) for the bridge to open as its ``port``, echoes every byte
+back like the firmware, and decodes the bytes into timestamped motor commands
+(``forward``, ``back``, ``left``, ``right``, ``stop``). The sim node polls it
+and integrates the motion; no kinematics here.
 
-The byte map comes from ``config/firebird.yaml``: the bridge's own
-``/firebird_bridge: ros__parameters: byte_*`` entries, so the bridge and the
-robot it talks to can never disagree. This package does not import the
-bridge's package (that one depends on this one), so the few lines that read
-the map are here too; a test checks that both read the same bytes.
+The byte map is the protocol's (:class:`gridnav_firebird.protocol.ByteMap`,
+read from the bridge's own ``byte_*`` parameters in ``config/firebird.yaml``),
+so the bridge and the robot it talks to can never disagree.
 """
 
 from __future__ import annotations
@@ -22,47 +20,9 @@ import os
 import termios
 import time
 import tty
-from typing import Callable, Mapping
+from typing import Callable
 
-from . import config
-
-COMMANDS = ("forward", "back", "left", "right", "stop")
-BRIDGE_FILE = "firebird.yaml"
-BRIDGE_NODE = "firebird_bridge"
-
-
-def load_byte_map(params: Mapping | None = None) -> dict[str, bytes]:
-    """``{"forward": b"8", ...}`` from the bridge's ``byte_*`` parameters (default: config/firebird.yaml)."""
-    if params is None:
-        params = config.ros_parameters(BRIDGE_FILE, BRIDGE_NODE)
-    byte_map = {}
-    for name in COMMANDS:
-        key = f"byte_{name}"
-        if key not in params:
-            raise config.ConfigError(f"{config.config_path(BRIDGE_FILE)} has no {key} for {BRIDGE_NODE}")
-        value = params[key]
-        if not isinstance(value, str) or len(value) != 1 or ord(value) > 255:
-            raise config.ConfigError(f"{key} must be a string of exactly one character (code 0..255), got {value!r}")
-        byte_map[name] = value.encode("latin-1")
-    return _checked(byte_map)
-
-
-def _checked(byte_map: Mapping[str, bytes | str]) -> dict[str, bytes]:
-    out = {}
-    for name, value in byte_map.items():
-        if name not in COMMANDS:
-            raise ValueError(f"unknown motor command {name!r}; known: {list(COMMANDS)}")
-        if isinstance(value, str):
-            value = value.encode("latin-1")
-        if not isinstance(value, bytes) or len(value) != 1:
-            raise ValueError(f"byte for {name!r} must be a single byte, got {value!r}")
-        out[name] = value
-    missing = [c for c in COMMANDS if c not in out]
-    if missing:
-        raise ValueError(f"byte map lacks {missing}")
-    if len(set(out.values())) != len(out):
-        raise ValueError(f"byte map gives two commands the same byte: {out}")
-    return out
+from .protocol import COMMANDS, ByteMap
 
 
 class CommandDecoder:
@@ -72,9 +32,9 @@ class CommandDecoder:
     firmware (the buzzer keys ``7``/``9`` included), and counted in ``unknown``.
     """
 
-    def __init__(self, byte_map: Mapping[str, bytes | str] | None = None):
-        self.byte_map = _checked(byte_map) if byte_map is not None else load_byte_map()
-        self._lookup = {value[0]: name for name, value in self.byte_map.items()}
+    def __init__(self, byte_map: ByteMap | None = None):
+        self.byte_map = byte_map if byte_map is not None else ByteMap.from_parameters()
+        self._lookup = {getattr(self.byte_map, name)[0]: name for name in COMMANDS}
         self.unknown = 0
         self.received = 0
 
@@ -101,7 +61,7 @@ class FirmwareEmulator:
     device stays up while the bridge closes and reopens it.
     """
 
-    def __init__(self, byte_map: Mapping[str, bytes | str] | None = None, echo: bool = True,
+    def __init__(self, byte_map: ByteMap | None = None, echo: bool = True,
                  clock: Callable[[], float] = time.monotonic):
         self._master = self._slave = None
         self.decoder = CommandDecoder(byte_map)

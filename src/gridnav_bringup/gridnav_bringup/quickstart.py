@@ -6,21 +6,21 @@
 2. Start the whole graph (sim in serial mode, perception, agent, Firebird bridge) with that
    policy for a few episodes and print each one's outcome.
 
-    python -m gridnav_agent.quickstart [--episodes N] [--loop-episodes K] [--retrain]
+    ros2 run gridnav_bringup quickstart [--episodes N] [--loop-episodes K] [--retrain]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
 import sys
 from pathlib import Path
 
-from .checkpoint import CheckpointError, load
-from .trainer import preset_config
+from gridnav_agent.checkpoint import CheckpointError, load
+from gridnav_agent.presets import from_checkpoint, load_preset
 
-BIN = Path(sys.executable).parent
+from . import supervise
+
 RUN_DIR = Path("runs/quickstart")
 SCENARIO, OBSTACLES, PRESET = "dynamic-dynamic", "random", "fast"
 
@@ -29,12 +29,20 @@ def fresh(policy: Path, episodes: int) -> bool:
     """A policy trained with the current preset, scenario and budget."""
     try:
         meta = load(policy)["metadata"]
-    except CheckpointError:
+        trained_with = from_checkpoint(meta)
+    except (CheckpointError, ValueError):
         return False
-    preset = {k: v for k, v in preset_config(PRESET).items() if k != "network"}
-    return (meta.get("config") == preset and meta.get("network") == preset_config(PRESET)["network"]
-            and meta.get("scenario") == SCENARIO and meta.get("obstacles") == OBSTACLES
-            and meta.get("episodes_trained", 0) >= episodes)
+    current = load_preset(PRESET)
+    return (trained_with.replace(name=current.name) == current and meta.get("scenario") == SCENARIO
+            and meta.get("obstacles") == OBSTACLES and meta.get("episodes_trained", 0) >= episodes)
+
+
+def last_test(run_dir: Path) -> dict | None:
+    try:
+        rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
+    except OSError:
+        return None
+    return rows[-1] if rows else None
 
 
 def main(argv=None) -> int:
@@ -43,17 +51,34 @@ def main(argv=None) -> int:
     parser.add_argument("--loop-episodes", type=int, default=5, help="episodes to play through the graph")
     parser.add_argument("--retrain", action="store_true", help="train even if a fresh policy exists")
     args = parser.parse_args(argv)
+    if args.episodes < 1 or args.loop_episodes < 1:
+        parser.error("--episodes and --loop-episodes must be at least 1")
+    try:
+        return quickstart(args)
+    except supervise.SuperviseError as exc:
+        print(f"quickstart: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def quickstart(args) -> int:
     policy = RUN_DIR / "policy.pt"
 
     if args.retrain or not fresh(policy, args.episodes):
         print(f"== training preset {PRESET} on {SCENARIO}, obstacles {OBSTACLES}, {args.episodes} episodes", flush=True)
-        subprocess.run([str(BIN / "trainer"), "--ros-args", "-p", f"preset:={PRESET}", "-p", f"scenario:={SCENARIO}",
-                        "-p", f"obstacles:={OBSTACLES}", "-p", f"episodes:={args.episodes}",
-                        "-p", f"run_dir:={RUN_DIR}"], check=True)
+        status = supervise.run_to_end([supervise.find_executable("trainer"), "--ros-args",
+                                       "-p", f"preset:={PRESET}", "-p", f"scenario:={SCENARIO}",
+                                       "-p", f"obstacles:={OBSTACLES}", "-p", f"episodes:={args.episodes}",
+                                       "-p", f"run_dir:={RUN_DIR}"])
+        if status != 0:
+            print(f"quickstart: training stopped (trainer exit status {status}); run `make run` again to "
+                  "continue from its last checkpoint", file=sys.stderr)
+            return status
     else:
         print(f"== reusing {policy} (trained with today's settings; --retrain to train again)", flush=True)
-    rows = list(csv.DictReader((RUN_DIR / "metrics.csv").open()))
-    last = rows[-1]
+    last = last_test(RUN_DIR)
+    if last is None:
+        print(f"quickstart: error: {RUN_DIR / 'metrics.csv'} holds no test result", file=sys.stderr)
+        return 1
     print(f"== test accuracy {100 * float(last['accuracy']):.1f}% over 1000 unseen layouts "
           f"(collisions {100 * float(last['collision_rate']):.1f}%, timeouts {100 * float(last['timeout_rate']):.1f}%), "
           f"path-cost ratio {float(last['path_cost_ratio']):.3f} vs the optimal planner, "
@@ -61,7 +86,8 @@ def main(argv=None) -> int:
           flush=True)
     print(f"== closed loop: sim (serial mode) -> camera -> perception -> agent -> Firebird bridge -> serial bytes, "
           f"{args.loop_episodes} episodes. In another terminal: `. .venv/bin/activate; ros2 node list`", flush=True)
-    return subprocess.run([str(BIN / "bringup"), "--policy", str(policy), "--episodes", str(args.loop_episodes)]).returncode
+    return supervise.run_to_end([supervise.find_executable("bringup"), "--policy", str(policy),
+                                 "--episodes", str(args.loop_episodes)])
 
 
 if __name__ == "__main__":

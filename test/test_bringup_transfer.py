@@ -12,26 +12,14 @@ import pytest
 import torch
 
 from gridnav_agent.trainer import RunSettings, Trainer
-from gridnav_agent import transfer
-from gridnav_agent.transfer import claim_domains, failure_kind, schedule_for
+from gridnav_bringup import transfer
+from gridnav_bringup.transfer import failure_kind, schedule_for
 from launch_harness import BIN, ros_env, unique_domain_id
 
 
 def test_schedule_tests_before_and_after_every_training_block():
     assert schedule_for(250, 100, 20) == [("test", 20), ("train", 100), ("test", 20), ("train", 100), ("test", 20),
                                           ("train", 50), ("test", 20)]
-
-
-def test_concurrent_experiments_never_share_a_ros_domain():
-    held = list(transfer._claimed)
-    try:
-        first = claim_domains(3)
-        second = claim_domains(2)   # another run: its locks cannot be taken while the first holds them
-        assert set(first).isdisjoint(second) and all(91 <= d <= 101 for d in first + second)
-    finally:
-        for f in transfer._claimed[len(held):]:
-            f.close()
-        del transfer._claimed[len(held):]
 
 
 def episode(outcome, contact=None, hit=None, heading=0.0):

@@ -1,7 +1,7 @@
 """bringup: the whole graph as separate processes, from one YAML file (config/bringup.yaml).
 
-    ros2 run gridnav_sim bringup [--episodes N] [--world grid|physical] [--mode serial|direct]
-                                 [--policy PATH] [--time-scale K] [--domain-id D] [--config FILE]
+    ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical] [--mode serial|direct]
+                                     [--policy PATH] [--time-scale K] [--domain-id D] [--config FILE]
 
 By default: the sim in serial mode, perception, the agent in infer mode with
 the newest ``runs/*/policy.pt`` under the current folder, and the Firebird
@@ -9,8 +9,9 @@ bridge on the sim's pseudo-terminal (read from the sim's ``serial port:``
 line). Every node gets its parameters in a temporary ROS parameter file;
 every line it prints comes out prefixed with its name.
 
-Ctrl-C (SIGINT) or SIGTERM is forwarded to the children, which are awaited
-with a deadline and killed if they hang. If a child exits by itself, bringup
+The children are :class:`gridnav_bringup.supervise.Process` es: Ctrl-C
+(SIGINT) or SIGTERM is forwarded to them, they are awaited with a deadline and
+killed if they hang, and they cannot outlive bringup. If a child exits by itself, bringup
 says which and how, stops the rest and exits 1. ``--episodes N`` stops the
 graph after N episodes on /sim/episode, printing each. Exit status: 0 after a
 clean stop, 1 after a failure, 2 for a configuration problem (no policy,
@@ -21,22 +22,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
-import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-import yaml
+from gridnav_core import config, interfaces as ifc
+from gridnav_core.node import new_context, watch_lifeline
 
-from . import config
+from . import supervise
 
 BRINGUP_FILE = "bringup.yaml"
 SIM = "sim"
@@ -49,13 +46,6 @@ TRAIN_HINT = ("train one first, for example\n"
 
 class BringupError(Exception):
     """A configuration problem: bringup cannot start the graph (exit status 2)."""
-
-
-@dataclass
-class NodeSpec:
-    name: str
-    argv: list[str]
-    parameters: dict[str, Any] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------- planning
@@ -83,17 +73,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 def newest_policy(folder: Path) -> Path | None:
     found = [p for p in folder.glob("runs/*/policy.pt") if p.is_file()]
     return max(found, key=lambda p: p.stat().st_mtime) if found else None
-
-
-def find_executable(name: str) -> str:
-    here = Path(sys.executable).parent / name
-    if here.is_file() and os.access(here, os.X_OK):
-        return str(here)
-    found = shutil.which(name)
-    if found is None:
-        raise BringupError(f"no executable {name!r} next to {sys.executable} or on PATH "
-                           "(is its package installed? `make setup`)")
-    return found
 
 
 def load_file(args) -> tuple[Path, dict]:
@@ -153,7 +132,11 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
         for key, value in e["parameters"].items():
             if value == "{policy}":
                 e["parameters"][key] = str(settings["policy"])
-        e["argv"] = [find_executable(e["executable"])] if "executable" in e else [str(a) for a in e["command"]]
+        try:
+            e["argv"] = ([supervise.find_executable(e["executable"])] if "executable" in e
+                         else [str(a) for a in e["command"]])
+        except supervise.SuperviseError as exc:
+            raise BringupError(str(exc)) from None
     return chosen, settings
 
 
@@ -172,47 +155,43 @@ def resolve_policy(given, cwd: Path) -> Path:
 
 # ------------------------------------------------------------------- processes
 class Child:
-    """One node's process; a thread copies its output, prefixed with its name."""
+    """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
     def __init__(self, spec: dict, params_file: Path, env: dict, out, lock: threading.Lock, width: int):
         self.name = spec["name"]
-        self.argv = spec["argv"] + ["--ros-args", "--params-file", str(params_file)]
         self.port: str | None = None
         self.port_seen = threading.Event()
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
-        # Its own process group: a Ctrl-C in the terminal reaches bringup only, which forwards
-        # one SIGINT (two would interrupt the nodes' own shutdown).
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                                     start_new_session=True, text=True, errors="replace", bufsize=1)
-        self.expected_exit = False
-        self.killed = False
-        self._thread = threading.Thread(target=self._copy, daemon=True)
-        self._thread.start()
+        self.process = supervise.Process(spec["argv"] + ["--ros-args", "--params-file", str(params_file)],
+                                         name=self.name, env=env, on_line=self._line)
+        self.proc = self.process.proc
 
-    def _copy(self) -> None:
-        for line in self.proc.stdout:
-            if self.port is None:
-                match = PORT_LINE.search(line)
-                if match:
-                    self.port = match.group(1)
-                    self.port_seen.set()
-            with self._lock:
-                self._out.write(self._prefix + line if line.endswith("\n") else self._prefix + line + "\n")
-                self._out.flush()
+    def _line(self, line: str) -> None:
+        if self.port is None:
+            match = PORT_LINE.search(line)
+            if match:
+                self.port = match.group(1)
+                self.port_seen.set()
+        with self._lock:
+            self._out.write(self._prefix + line)
+            self._out.flush()
 
     def alive(self) -> bool:
-        return self.proc.poll() is None
+        return self.process.alive()
+
+    @property
+    def expected_exit(self) -> bool:
+        return self.process.interrupted
+
+    @property
+    def killed(self) -> bool:
+        return self.process.killed
 
     def interrupt(self) -> None:
-        if self.alive():
-            self.expected_exit = True
-            try:
-                self.proc.send_signal(signal.SIGINT)
-            except ProcessLookupError:
-                pass
+        self.process.interrupt()
 
     def finish_output(self) -> None:
-        self._thread.join(2.0)
+        self.process.finish_output()
 
 
 class Bringup:
@@ -242,9 +221,9 @@ class Bringup:
             return 2
         signal.signal(signal.SIGINT, self._on_signal)
         signal.signal(signal.SIGTERM, self._on_signal)
-        env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        if settings["domain_id"] is not None:
-            env["ROS_DOMAIN_ID"] = str(settings["domain_id"])
+        # Started by another supervisor (transfer, a test): stop cleanly when it is gone.
+        watch_lifeline(on_lost=lambda: self._on_signal(signal.SIGTERM, None))
+        env = supervise.ros_env(settings["domain_id"])
         width = max(len(n["name"]) for n in nodes)
         if "policy" in settings:
             self.say(f"policy {settings['policy']}")
@@ -270,8 +249,7 @@ class Bringup:
                     if port is None:
                         return
                 params = {k: (port if v == "{serial_port}" else v) for k, v in params.items()}
-            params_file = tmp / f"{spec['name']}.yaml"
-            params_file.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=False))
+            params_file = supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
             child = Child(dict(spec), params_file, env, self.out, self.lock, width)
             self.children.append(child)
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
@@ -297,18 +275,12 @@ class Bringup:
         """Until Ctrl-C, a child's exit, or the episodes asked for."""
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import String
 
-        context = rclpy.Context()
         domain = env.get("ROS_DOMAIN_ID")
-        rclpy.init(args=[], context=context, domain_id=int(domain) if domain else None,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        context = new_context(int(domain) if domain else None)
         node = rclpy.create_node("bringup", context=context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(String, "/sim/episode", self._on_episode, qos)
+        node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.name, self._on_episode,
+                                 ifc.SIM_EPISODE.sub_qos())
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         try:
@@ -348,8 +320,7 @@ class Bringup:
             self.stop_reason = f"{signal.Signals(signum).name} received"
         else:  # a second Ctrl-C: no more waiting
             for child in self.children:
-                if child.alive():
-                    child.proc.kill()
+                child.process.kill()
 
     def _fail(self, text: str) -> None:
         self.say(text)
@@ -369,14 +340,10 @@ class Bringup:
                 child.interrupt()
             deadline = time.monotonic() + timeout
             for child in group:
-                try:
-                    child.proc.wait(max(deadline - time.monotonic(), 0.0))
-                except subprocess.TimeoutExpired:
+                if child.process.wait(max(deadline - time.monotonic(), 0.0)) is None:
                     self.say(f"{child.name} did not exit within {timeout:g} s of SIGINT; killing it")
-                    child.proc.kill()
-                    child.proc.wait()
+                    child.process.kill()
                     self.failed = True
-                    child.killed = True
         for child in self.children:
             child.finish_output()
             rc = child.proc.returncode

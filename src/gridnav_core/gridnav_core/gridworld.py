@@ -1,10 +1,12 @@
-"""The grid world's rules: arena, state encoding, actions and rewards.
+"""The grid world's contract: arena, state encoding, actions, rewards, episode outcome.
 
-Pure Python + numpy. Every number comes from ``config/gridnav.yaml`` through
-:class:`GridSpec`; this module only fixes what the names mean (section III of
-the paper): cell ``(r, c)`` has index ``i = r * cols + c``, feature
-``3 * i + b`` is bit ``b`` (0 agent, 1 goal, 2 obstacle) of that cell, and
-action ``k`` is the absolute heading ``k`` of N, NE, E, SE, S, SW, W, NW.
+Pure Python + numpy; every node shares it, and its state encoding is the
+``/grid_state`` wire format. The numbers come from ``config/gridnav.yaml``
+through :class:`GridSpec`; this module fixes what the names mean (section III
+of the paper): cell ``(r, c)`` has index ``i = r * cols + c``, feature
+``bits_per_cell * i + b`` is bit ``b`` of that cell (the order of
+``arena.bits``: agent, goal, obstacle), action ``k`` is the ``k``-th heading of
+``actions.headings`` (N, NE, E, SE, S, SW, W, NW), and row 0 is the end line.
 """
 
 from __future__ import annotations
@@ -22,9 +24,12 @@ _COMPASS = {
     "N": (-1, 0), "NE": (-1, 1), "E": (0, 1), "SE": (1, 1),
     "S": (1, 0), "SW": (1, -1), "W": (0, -1), "NW": (-1, -1),
 }
-AGENT_BIT, GOAL_BIT, OBSTACLE_BIT = 0, 1, 2
-BITS_PER_CELL = 3
+# What a cell's bits may say; config/gridnav.yaml's arena.bits gives their order.
+BIT_NAMES = ("agent", "goal", "obstacle")
+GOAL_ROW = 0   # the end line of the arena (section III.A): every cell of row 0 carries the goal bit
 
+# The scenarios of Tables II-IV, by what stays the same from one episode to the next
+# (obstacles-start): gridnav_sim.layouts draws each.
 SCENARIOS = ("fixed-fixed", "fixed-dynamic", "dynamic-dynamic")
 DIAGONAL_RULES = ("pass", "collide")
 
@@ -50,7 +55,7 @@ class GridSpec:
 
     rows: int
     cols: int
-    goal_row: int
+    bits: tuple[str, ...]
     headings: tuple[str, ...]
     rewards: Rewards
     max_steps: int
@@ -73,7 +78,7 @@ class GridSpec:
             fields = dict(
                 rows=int(arena["rows"]),
                 cols=int(arena["cols"]),
-                goal_row=int(arena["goal_row"]),
+                bits=tuple(str(b) for b in arena["bits"]),
                 headings=tuple(cfg["actions"]["headings"]),
                 rewards=Rewards(**{k: float(rewards[k]) for k in Rewards.__dataclass_fields__}),
                 max_steps=int(cfg["episode"]["max_steps"]),
@@ -92,8 +97,8 @@ class GridSpec:
     def validate(self) -> None:
         if self.rows < 2 or self.cols < 1:
             raise _config.ConfigError(f"arena must have at least 2 rows and 1 column, got {self.rows}x{self.cols}")
-        if self.goal_row != 0:
-            raise _config.ConfigError(f"goal_row must be 0 (the end line at the top), got {self.goal_row}")
+        if sorted(self.bits) != sorted(BIT_NAMES):
+            raise _config.ConfigError(f"arena bits must list {', '.join(BIT_NAMES)} once each, got {list(self.bits)}")
         if set(self.headings) != set(_COMPASS) or len(self.headings) != 8:
             raise _config.ConfigError(f"headings must be the 8 compass names, got {self.headings}")
         lo, hi = self.random_obstacles
@@ -107,12 +112,32 @@ class GridSpec:
 
     # -------------------------------------------------------------- geometry
     @property
+    def goal_row(self) -> int:
+        return GOAL_ROW
+
+    @property
+    def bits_per_cell(self) -> int:
+        return len(self.bits)
+
+    @property
+    def agent_bit(self) -> int:
+        return self.bits.index("agent")
+
+    @property
+    def goal_bit(self) -> int:
+        return self.bits.index("goal")
+
+    @property
+    def obstacle_bit(self) -> int:
+        return self.bits.index("obstacle")
+
+    @property
     def n_cells(self) -> int:
         return self.rows * self.cols
 
     @property
     def n_features(self) -> int:
-        return BITS_PER_CELL * self.n_cells
+        return self.bits_per_cell * self.n_cells
 
     @property
     def n_actions(self) -> int:
@@ -134,19 +159,24 @@ class GridSpec:
         return np.array([self.move_cost(a) for a in range(self.n_actions)])
 
     def move_cost(self, action: int) -> float:
-        dr, dc = _COMPASS[self.headings[action]]
-        return -(self.rewards.diagonal if dr and dc else self.rewards.straight)
+        """The length of a move (eq. 6): 1 straight, 1.41 diagonal."""
+        return -(self.rewards.diagonal if self.is_diagonal(action) else self.rewards.straight)
+
+    def is_diagonal(self, action: int) -> bool:
+        dr, dc = _COMPASS[self.headings[int(action)]]
+        return bool(dr and dc)
 
     def heading_radians(self, action: int) -> float:
-        """The heading of an action, clockwise from north, in radians."""
-        return 2.0 * math.pi * action / self.n_actions
+        """The heading of an action, clockwise from north (towards row 0), in radians in [0, 2 pi)."""
+        dr, dc = _COMPASS[self.headings[int(action)]]
+        return math.atan2(dc, -dr) % (2.0 * math.pi)
 
     def inside(self, cell: Cell) -> bool:
         r, c = cell
         return 0 <= r < self.rows and 0 <= c < self.cols
 
     def is_goal(self, cell: Cell) -> bool:
-        return cell[0] == self.goal_row
+        return cell[0] == GOAL_ROW
 
     def index(self, cell: Cell) -> int:
         return cell[0] * self.cols + cell[1]
@@ -194,23 +224,26 @@ class GridSpec:
         return agent, obs
 
     # -------------------------------------------------------------- encoding
-    def encode(self, agent: Cell, obstacles: Iterable[Cell], dtype=np.float32) -> np.ndarray:
-        """The 240 binary features of a layout (section III.B)."""
+    def encode(self, agent: Cell | None, obstacles: Iterable[Cell], dtype=np.float32) -> np.ndarray:
+        """The 240 binary features of a layout (section III.B); ``agent`` None sets no agent bit."""
+        k = self.bits_per_cell
         state = np.zeros(self.n_features, dtype=dtype)
-        state[GOAL_BIT:BITS_PER_CELL * self.cols:BITS_PER_CELL] = 1  # row 0: the end line
+        state[k * self.cols * GOAL_ROW + self.goal_bit:k * self.cols * (GOAL_ROW + 1):k] = 1  # the end line
         for o in obstacles:
-            state[BITS_PER_CELL * self.index(o) + OBSTACLE_BIT] = 1
-        state[BITS_PER_CELL * self.index(agent) + AGENT_BIT] = 1
+            state[k * self.index(o) + self.obstacle_bit] = 1
+        if agent is not None:
+            state[k * self.index(agent) + self.agent_bit] = 1
         return state
 
     def decode(self, state: Sequence) -> tuple[Cell | None, tuple[Cell, ...]]:
         """Agent cell (None if no agent bit is set) and obstacle cells of a state."""
-        bits = np.asarray(state).reshape(self.n_cells, BITS_PER_CELL)
-        if bits.shape[0] * BITS_PER_CELL != self.n_features:
-            raise ValueError(f"state must have {self.n_features} features")
-        agents = np.flatnonzero(bits[:, AGENT_BIT])
+        state = np.asarray(state)
+        if state.size != self.n_features:
+            raise ValueError(f"state must have {self.n_features} features, got {state.size}")
+        bits = state.reshape(self.n_cells, self.bits_per_cell)
+        agents = np.flatnonzero(bits[:, self.agent_bit])
         agent = self.cell(agents[0]) if len(agents) == 1 else None
-        obstacles = tuple(self.cell(i) for i in np.flatnonzero(bits[:, OBSTACLE_BIT]))
+        obstacles = tuple(self.cell(i) for i in np.flatnonzero(bits[:, self.obstacle_bit]))
         return agent, obstacles
 
     # ------------------------------------------------------------ transition

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from gridnav_sim import config
-from gridnav_sim.model import GridSpec, LayoutError
+from gridnav_core import config
+from gridnav_core.gridworld import GridSpec, LayoutError
 from gridnav_sim.world import GridWorld
 
 SPEC = GridSpec.from_config()

@@ -1,5 +1,6 @@
 """Node plumbing: parameters from YAML with clear errors, and the image codec."""
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -9,8 +10,11 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 
-from gridnav_sim import image_codec
-from gridnav_sim.rosutil import ParameterError, declare_parameters
+from gridnav_core import image as image_codec
+from gridnav_core.node import ParameterError, declare_parameters
+from launch_harness import unique_domain_id
+
+FIXTURE = Path(__file__).parent / "fixtures" / "test_params.yaml"
 
 DESCRIPTIONS = {"episodes": "how many", "rate": "Hz", "scenario": "which", "obstacles": "count or random",
                 "verbose": "talk"}
@@ -19,7 +23,7 @@ DESCRIPTIONS = {"episodes": "how many", "rate": "Hz", "scenario": "which", "obst
 @pytest.fixture
 def context():
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=99)
+    rclpy.init(context=ctx, domain_id=unique_domain_id())
     yield ctx
     rclpy.try_shutdown(context=ctx)
 
@@ -32,7 +36,7 @@ def make(context, **overrides):
 
 def test_defaults_come_from_yaml_and_overrides_apply(context):
     node = make(context, episodes=7, rate=3, obstacles=4)
-    p = declare_parameters(node, "test_params.yaml", DESCRIPTIONS, dynamic=("obstacles",))
+    p = declare_parameters(node, FIXTURE, DESCRIPTIONS, any_type=("obstacles",))
     assert (p.episodes, p.rate, p.scenario, p.obstacles, p.verbose) == (7, 3.0, "dynamic-dynamic", 4, False)
     assert node.get_parameter("rate").value == 3.0
     assert node.describe_parameter("episodes").description == "how many"
@@ -42,18 +46,18 @@ def test_defaults_come_from_yaml_and_overrides_apply(context):
 def test_unknown_and_mistyped_parameters_are_named(context):
     node = make(context, episods=7)
     with pytest.raises(ParameterError, match="unknown parameter.*episods"):
-        declare_parameters(node, "test_params.yaml", DESCRIPTIONS)
+        declare_parameters(node, FIXTURE, DESCRIPTIONS)
     node.destroy_node()
     node = make(context, episodes="many")
     with pytest.raises(ParameterError, match="'episodes'.*must be int.*'many'"):
-        declare_parameters(node, "test_params.yaml", DESCRIPTIONS)
+        declare_parameters(node, FIXTURE, DESCRIPTIONS)
     node.destroy_node()
 
 
 def test_every_parameter_must_be_documented(context):
     node = make(context)
     with pytest.raises(ParameterError, match="missing defaults \\['extra'\\]"):
-        declare_parameters(node, "test_params.yaml", {**DESCRIPTIONS, "extra": "x"})
+        declare_parameters(node, FIXTURE, {**DESCRIPTIONS, "extra": "x"})
     node.destroy_node()
 
 

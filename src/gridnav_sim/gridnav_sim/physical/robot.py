@@ -14,7 +14,7 @@ heading clockwise from north (towards row 0) in radians; "forward" at heading
 Two kinds of parameters, both in ``config/arena.yaml``:
 
 - :class:`RobotGeometry`: the robot's data sheet (wheel diameter, wheel base,
-  motor speed, footprint). Alone, it is the *ideal* robot: a forward command
+  motor speed, footprint). Alone, it is the *ideal* robot (the ``grid`` world): a forward command
   held for :meth:`RobotGeometry.drive_time_per_cell` moves exactly one cell,
   a spin held for :meth:`RobotGeometry.turn_time_per_45deg` turns exactly 45
   degrees (the bridge's calibration defaults come from these two numbers).
@@ -47,22 +47,17 @@ from typing import Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from . import config as _config
+from gridnav_core import config as _config
+
+from ..arena import WORLDS, Pose, normalize
 
 COMMANDS = ("forward", "back", "left", "right", "stop")
 ARENA_FILE = "arena.yaml"
-WORLDS = ("ideal", "physical")
 
 # Wheel directions (left, right) of each command: +1 forward. A clockwise spin ("right")
 # runs the left wheel forward and the right one back, like the firmware's PORTA 0x0A.
 _DIRECTIONS = {"forward": (1, 1), "back": (-1, -1), "left": (-1, 1), "right": (1, -1), "stop": (0, 0)}
 _REST = 1e-4  # m/s (0.1 mm/s): a stopping wheel slower than this is at rest
-
-
-class Pose(NamedTuple):
-    x: float        # cells, along the columns
-    y: float        # cells, along the rows
-    heading: float  # radians clockwise from north, in [0, 2 pi)
 
 
 class Verdict(IntEnum):
@@ -181,14 +176,6 @@ class MotionNoise:
     @property
     def is_ideal(self) -> bool:
         return all(getattr(self, f.name) == 0 for f in fields(self))
-
-
-def normalize(heading: float) -> float:
-    """A heading in [0, 2 pi)."""
-    value = math.fmod(heading, 2.0 * math.pi)
-    if value < 0:
-        value += 2.0 * math.pi
-    return 0.0 if value >= 2.0 * math.pi else value
 
 
 class _Pending(NamedTuple):

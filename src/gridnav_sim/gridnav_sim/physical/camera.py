@@ -7,7 +7,7 @@ glare, a hand), the lighting (brightness offset and contrast gain drifting
 slowly, an Ornstein-Uhlenbeck process with correlation time
 ``drift_time_s``), the lens (Gaussian blur) and the sensor (Gaussian noise per
 pixel and channel). Parameters: ``camera:`` of ``config/arena.yaml``;
-``ideal`` changes nothing.
+``grid`` changes nothing.
 
 Sensor noise is drawn ahead into a small bank of noise images a little larger
 than the frame; each frame adds a randomly placed window of one of them. That
@@ -25,8 +25,10 @@ from typing import Mapping, NamedTuple, Sequence
 import cv2
 import numpy as np
 
-from . import config as _config
-from .robot import ARENA_FILE, WORLDS
+from gridnav_core import config as _config
+
+from ..arena import WORLDS
+from .robot import ARENA_FILE
 
 _BANK = 4     # noise images in the bank
 _PAD = 48     # pixels of slack around the frame for the random window

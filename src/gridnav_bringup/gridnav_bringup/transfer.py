@@ -1,6 +1,6 @@
 """Sim-to-real transfer: simulator-trained weights in the physical arena (the paper's sections I, IV, V).
 
-    ros2 run gridnav_agent transfer [--policy runs/fast/policy.pt] [--episodes 500] [--time-scale 4]
+    ros2 run gridnav_bringup transfer [--policy runs/fast/policy.pt] [--episodes 500] [--time-scale 4]
 
 Three conditions, each a whole graph started by bringup (sim in serial mode with the
 physical arena model, perception, agent, Firebird bridge), so every real episode takes
@@ -26,7 +26,6 @@ import os
 import platform
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -36,9 +35,10 @@ from pathlib import Path
 
 import yaml
 
-from gridnav_sim import config as gconfig
+from gridnav_core import config as gconfig, interfaces as ifc
+from gridnav_core.node import call_service, new_context
 
-BIN = Path(sys.executable).parent
+from . import supervise
 
 
 @dataclass
@@ -68,22 +68,19 @@ class Referee:
     def __init__(self, domain: int, name: str):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import String
-        from std_srvs.srv import SetBool, Trigger
 
-        self.rclpy, self.SetBool, self.Trigger = rclpy, SetBool, Trigger
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
+        self.rclpy, self.SetBool, self.Trigger = rclpy, ifc.SET_LEARNING.srv_type, ifc.RESET.srv_type
+        self.context = new_context(domain)
         self.node = rclpy.create_node(f"transfer_referee_{name.replace('-', '_')}", context=self.context)
         self.episodes: list[dict] = []
         self.agent_episodes: list[dict] = []
         self.cond = threading.Condition()
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(String, "/sim/episode", self._on_episode, qos)
-        self.node.create_subscription(String, "/agent/episode", self._on_agent_episode, 100)
-        self.reset_client = self.node.create_client(Trigger, "/reset")
-        self.learning_client = self.node.create_client(SetBool, "/agent/set_learning")
+        self.node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.name, self._on_episode,
+                                      ifc.SIM_EPISODE.sub_qos())
+        self.node.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.name, self._on_agent_episode,
+                                      ifc.AGENT_EPISODE.sub_qos())
+        self.reset_client = self.node.create_client(self.Trigger, ifc.RESET.name)
+        self.learning_client = self.node.create_client(self.SetBool, ifc.SET_LEARNING.name)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         threading.Thread(target=self._spin, daemon=True).start()
@@ -106,7 +103,6 @@ class Referee:
             self.cond.notify_all()
 
     def call(self, client, request, timeout=30.0):
-        from gridnav_sim.rosutil import call_service
         return call_service(client, request, timeout)
 
     def set_learning(self, on: bool) -> None:
@@ -154,7 +150,6 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
     cfg = workdir / f"bringup-{cond.name}.yaml"
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
     log_path = workdir / f"{cond.name}.log"
-    log = log_path.open("w")
     env = dict(os.environ)
     if args.arena:  # a variant of the physical arena model: the whole config folder, that one file replaced
         folder = workdir / "config"
@@ -162,9 +157,9 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
             shutil.copytree(gconfig.config_dir(), folder)
             shutil.copy(args.arena, folder / "arena.yaml")
         env["GRIDNAV_CONFIG_DIR"] = str(folder)
-    proc = subprocess.Popen([str(BIN / "bringup"), "--config", str(cfg), "--time-scale", str(args.time_scale),
-                             "--domain-id", str(domain)], stdout=log, stderr=subprocess.STDOUT, cwd=workdir, env=env)
-    _children.append(proc)
+    proc = supervise.Process([supervise.find_executable("bringup"), "--config", str(cfg),
+                              "--time-scale", str(args.time_scale), "--domain-id", str(domain)],
+                             name=f"bringup-{cond.name}", env=env, cwd=workdir, log_path=log_path)
     referee = Referee(domain, cond.name)
     episode_timeout = 120.0 / args.time_scale + 60.0
     trained = 0
@@ -181,7 +176,7 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                     print(f"[{cond.name}] --max-minutes: training stopped after {trained} real training "
                           "episodes; one last test block", flush=True)
                     break
-                if proc.poll() is not None:
+                if not proc.alive():
                     raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}")
                 rec, agent_view = referee.play(episode_timeout, see_end=10.0)
                 outcome = rec["outcome"] if rec else "stuck"
@@ -196,56 +191,17 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                 on_block()
     finally:
         referee.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+        proc.stop(60.0)
+        proc.finish_output()
         cond.log = str(log_path)
-
-
-TOOL_DOMAINS = range(91, 102)   # away from the test suite's 1..90, so neither hears the other
-_claimed: list = []             # the open lock files: held until this process exits
-
-
-def claim_domains(n: int) -> list[int]:
-    """``n`` ROS domains from TOOL_DOMAINS that no other process of this machine holds.
-
-    Two experiments on one domain would hear each other's camera, states and resets, so each
-    domain is claimed with an exclusive lock on a file in the temp folder, held for the run.
-    """
-    import fcntl
-
-    got = []
-    for d in TOOL_DOMAINS:
-        f = open(Path(tempfile.gettempdir()) / f"gridnav-ros-domain-{d}.lock", "w")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        _claimed.append(f)
-        got.append(d)
-        if len(got) == n:
-            return got
-    raise SystemExit(f"error: only {len(got)} of the ROS domains {TOOL_DOMAINS.start}..{TOOL_DOMAINS.stop - 1} "
-                     f"are free and this run needs {n}; wait for the other experiments or pass --domain-id")
-
-
-_children: list = []   # the bringup processes, for a clean stop on SIGTERM
 
 
 def _stop_children_and_exit(signum, frame):
     """SIGTERM: stop every graph (SIGINT, as Ctrl-C would), then exit; orphaned nodes would run on."""
-    for proc in _children:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    for proc in _children:
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    for proc in supervise.running():
+        proc.interrupt()
+    for proc in supervise.running():
+        proc.stop(30.0)
     os._exit(128 + signum)
 
 
@@ -258,9 +214,12 @@ def ensure_sim_policy(args) -> Path:
     run_dir = Path("runs/transfer-sim")
     if not (run_dir / "policy.pt").is_file():
         print(f"== training the simulator policy ({args.sim_episodes} episodes, preset fast) into {run_dir}", flush=True)
-        subprocess.run([str(BIN / "trainer"), "--ros-args", "-p", "preset:=fast", "-p", "scenario:=dynamic-dynamic",
-                        "-p", "obstacles:=random", "-p", f"episodes:={args.sim_episodes}",
-                        "-p", f"run_dir:={run_dir}", "-p", "tensorboard:=false"], check=True)
+        status = supervise.run_to_end([supervise.find_executable("trainer"), "--ros-args", "-p", "preset:=fast",
+                                       "-p", "scenario:=dynamic-dynamic", "-p", "obstacles:=random",
+                                       "-p", f"episodes:={args.sim_episodes}", "-p", f"run_dir:={run_dir}",
+                                       "-p", "tensorboard:=false"])
+        if status != 0:
+            sys.exit(f"error: training the simulator policy failed (trainer exit status {status})")
     return (run_dir / "policy.pt").resolve()
 
 
@@ -322,7 +281,11 @@ def main(argv=None) -> int:
     if args.domain_id is not None:
         domains = [args.domain_id + i for i in range(len(chosen))]
     else:
-        domains = claim_domains(len(chosen))
+        try:
+            claims = supervise.claim_domains(len(chosen))
+        except supervise.SuperviseError as exc:
+            sys.exit(f"error: {exc}")
+        domains = [c.domain for c in claims]
     threads = [threading.Thread(target=run_condition, args=(c, args, d, workdir, deadline, write_report))
                for c, d in zip(chosen, domains)]
     for t in threads:
@@ -397,7 +360,7 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    command = "ros2 run gridnav_agent transfer " + " ".join(sys.argv[1:] if argv is None else argv)
+    command = "ros2 run gridnav_bringup transfer " + " ".join(sys.argv[1:] if argv is None else argv)
     results = {c.name: {"blocks": blocks(c), "agent": c.agent, "records": c.records, "cut_short": c.cut_short}
                for c in conds}
     (out / "transfer.json").write_text(json.dumps({"command": command, "policy": str(policy), "results": results},

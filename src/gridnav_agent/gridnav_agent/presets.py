@@ -1,0 +1,212 @@
+"""Learner presets: the learning algorithm's numbers, typed and checked once (``config/agent.yaml``).
+
+No ROS, no torch. :func:`load_preset` reads a preset of ``config/agent.yaml``
+into a :class:`Preset`; every module that learns (the trainer, the agent
+node's online learner, the quickstart) takes its numbers from that object,
+never from the YAML mapping. An unknown, missing or mistyped key is refused
+with a :class:`~gridnav_core.config.ConfigError` that names it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+from gridnav_core import config
+
+PRESETS_FILE = "agent.yaml"
+NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv")
+OPTIMIZERS = ("rmsprop", "adam")
+LOSSES = ("mse", "huber")
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """The Q-network's shape (``gridnav_agent.networks.build_network`` builds it)."""
+
+    type: str                          #: mlp (the paper's), ego_mlp (agent-centred view), grid_conv
+    hidden: tuple[int, ...] = ()       #: mlp, ego_mlp: widths of the hidden layers
+    dropout: float = 0.0               #: mlp: dropout after each hidden layer
+    dueling: bool = False              #: mlp, ego_mlp: dueling value and advantage heads
+    channels: int = 0                  #: grid_conv: channels per layer
+    layers: int = 0                    #: grid_conv: convolution layers
+    kernel: int = 3                    #: grid_conv: kernel size
+
+    # The keys each type takes, in the YAML and in a checkpoint's metadata.
+    KEYS = {"mlp": ("hidden", "dropout", "dueling"), "ego_mlp": ("hidden", "dueling"),
+            "grid_conv": ("channels", "layers", "kernel")}
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], where: str = "network") -> "NetworkSpec":
+        if not isinstance(data, Mapping) or data.get("type") not in NETWORK_TYPES:
+            raise config.ConfigError(f"{where}: type must be one of {', '.join(NETWORK_TYPES)}, "
+                                     f"got {data.get('type') if isinstance(data, Mapping) else data!r}")
+        kind = data["type"]
+        unknown = sorted(set(data) - {"type", *cls.KEYS[kind]})
+        if unknown:
+            raise config.ConfigError(f"{where}: a {kind} network has no {', '.join(unknown)}; "
+                                     f"it takes {', '.join(cls.KEYS[kind])}")
+        defaults = {"ego_mlp": {"dueling": True}}.get(kind, {})
+        values = {**defaults, **{k: v for k, v in data.items() if k != "type"}}
+        try:
+            spec = cls(type=kind, hidden=tuple(int(h) for h in values.get("hidden", ())),
+                       dropout=float(values.get("dropout", 0.0)), dueling=_bool(values.get("dueling", False), where),
+                       channels=int(values.get("channels", 0)), layers=int(values.get("layers", 0)),
+                       kernel=int(values.get("kernel", 3)))
+        except (TypeError, ValueError) as exc:
+            raise config.ConfigError(f"{where}: {exc}") from None
+        spec.validate(where)
+        return spec
+
+    def validate(self, where: str = "network") -> None:
+        if self.type in ("mlp", "ego_mlp") and (not self.hidden or min(self.hidden) < 1):
+            raise config.ConfigError(f"{where}: hidden must list positive layer widths, got {list(self.hidden)}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise config.ConfigError(f"{where}: dropout must be in [0, 1), got {self.dropout}")
+        if self.type == "grid_conv" and (self.channels < 1 or self.layers < 1 or self.kernel < 1 or self.kernel % 2 == 0):
+            raise config.ConfigError(f"{where}: grid_conv needs channels >= 1, layers >= 1 and an odd kernel")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The YAML form: the type and the keys it takes."""
+        out: dict[str, Any] = {"type": self.type}
+        for key in self.KEYS[self.type]:
+            value = getattr(self, key)
+            out[key] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+@dataclass(frozen=True)
+class Epsilon:
+    """ε-greedy exploration, linear in training episodes."""
+
+    start: float                       #: ε at the first episode
+    end: float                         #: ε from the end of the decay on
+    decay_fraction: float              #: share of the episode budget over which ε falls
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One learner preset of ``config/agent.yaml`` (``paper`` or ``fast``), in the spirit of CleanRL's ``Args``."""
+
+    name: str
+    network: NetworkSpec               #: the Q-network
+    optimizer: str                     #: rmsprop | adam
+    loss: str                          #: mse | huber
+    double: bool                       #: Double DQN: the online network picks a*, the target values it
+    lr: float                          #: learning rate
+    gamma: float                       #: discount of eq. 4
+    target_update: int                 #: gradient steps between target-network syncs; 0: no target network
+    batch_size: int                    #: transitions per gradient step (Algorithm 1, line 9)
+    buffer_size: int                   #: replay capacity in transitions
+    learning_starts: int               #: transitions stored before the first gradient step
+    n_envs: int                        #: games played side by side in the batched simulator
+    updates_per_step: float            #: gradient steps per transition collected
+    grad_clip: float                   #: maximum gradient norm; 0: none
+    epsilon: Epsilon                   #: exploration
+    charge_goal_move: bool = False     #: the learner also charges the goal move its length (tie-break to shortest)
+    fused_adam: bool = False           #: torch's fused Adam step (same maths, one kernel)
+
+    @classmethod
+    def from_mapping(cls, name: str, data: Mapping[str, Any]) -> "Preset":
+        where = f"{PRESETS_FILE} preset {name!r}"
+        if not isinstance(data, Mapping):
+            raise config.ConfigError(f"{where} must be a mapping")
+        names = {f.name for f in fields(cls)} - {"name"}
+        required = {f.name for f in fields(cls) if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING} - {"name"}
+        unknown, missing = sorted(set(data) - names), sorted(required - set(data))
+        if unknown or missing:
+            raise config.ConfigError(f"{where}: unknown keys {unknown}, missing keys {missing}")
+        try:
+            eps = data["epsilon"]
+            preset = cls(
+                name=name, network=NetworkSpec.from_mapping(data["network"], f"{where}, network"),
+                optimizer=str(data["optimizer"]), loss=str(data["loss"]), double=_bool(data["double"], where),
+                lr=float(data["lr"]), gamma=float(data["gamma"]), target_update=_int(data["target_update"], where),
+                batch_size=_int(data["batch_size"], where), buffer_size=_int(data["buffer_size"], where),
+                learning_starts=_int(data["learning_starts"], where), n_envs=_int(data["n_envs"], where),
+                updates_per_step=float(data["updates_per_step"]), grad_clip=float(data["grad_clip"]),
+                epsilon=Epsilon(float(eps["start"]), float(eps["end"]), float(eps["decay_fraction"])),
+                charge_goal_move=_bool(data.get("charge_goal_move", False), where),
+                fused_adam=_bool(data.get("fused_adam", False), where))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise config.ConfigError(f"{where}: bad or missing {exc}") from None
+        preset.validate()
+        return preset
+
+    def validate(self) -> None:
+        where = f"{PRESETS_FILE} preset {self.name!r}"
+        checks = [
+            (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"),
+            (self.loss in LOSSES, f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}"),
+            (self.lr > 0, f"lr must be positive, got {self.lr}"),
+            (0 <= self.gamma <= 1, f"gamma must be in [0, 1], got {self.gamma}"),
+            (self.target_update >= 0, f"target_update must be 0 or more, got {self.target_update}"),
+            (self.batch_size >= 1, f"batch_size must be at least 1, got {self.batch_size}"),
+            (self.buffer_size >= self.batch_size, f"buffer_size must hold a batch, got {self.buffer_size}"),
+            (self.learning_starts >= 0, f"learning_starts must be 0 or more, got {self.learning_starts}"),
+            (self.n_envs >= 1, f"n_envs must be at least 1, got {self.n_envs}"),
+            (self.updates_per_step >= 0, f"updates_per_step must be 0 or more, got {self.updates_per_step}"),
+            (self.grad_clip >= 0, f"grad_clip must be 0 or more, got {self.grad_clip}"),
+            (0 <= self.epsilon.end <= self.epsilon.start <= 1, f"epsilon needs 0 <= end <= start <= 1, got {self.epsilon}"),
+            (0 <= self.epsilon.decay_fraction <= 1, f"epsilon decay_fraction must be in [0, 1], got "
+                                                    f"{self.epsilon.decay_fraction}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise config.ConfigError(f"{where}: {message}")
+
+    def replace(self, **changes) -> "Preset":
+        """A copy with some numbers changed (checked again)."""
+        preset = dataclasses.replace(self, **changes)
+        preset.validate()
+        return preset
+
+    def config_dict(self) -> dict[str, Any]:
+        """Everything but the network, in the YAML form (a checkpoint's ``config`` metadata)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "network")}
+        out["epsilon"] = dataclasses.asdict(self.epsilon)
+        return out
+
+
+def preset_names() -> list[str]:
+    return list(_presets())
+
+
+def load_preset(name: str) -> Preset:
+    """The preset ``name`` of ``config/agent.yaml``; ValueError (a ConfigError) for an unknown name."""
+    return Preset.from_mapping(name, preset_mapping(name))
+
+
+def preset_mapping(name: str) -> dict[str, Any]:
+    """A private copy of the preset's YAML mapping (for tools that try variants of it)."""
+    presets = _presets()
+    if name not in presets:
+        raise config.ConfigError(f"unknown preset {name!r}; expected one of {', '.join(presets)}")
+    return copy.deepcopy(presets[name])
+
+
+def from_checkpoint(metadata: Mapping[str, Any]) -> Preset:
+    """The preset a checkpoint was trained with (its ``network`` and ``config`` metadata)."""
+    return Preset.from_mapping(str(metadata.get("preset", "checkpoint")),
+                               {**metadata.get("config", {}), "network": metadata.get("network")})
+
+
+def _presets() -> dict[str, Any]:
+    presets = config.load(PRESETS_FILE).get("presets")
+    if not isinstance(presets, dict) or not presets:
+        raise config.ConfigError(f"{PRESETS_FILE} must hold a 'presets' mapping")
+    return presets
+
+
+def _int(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise config.ConfigError(f"{where}: expected an integer, got {value!r}")
+    return value
+
+
+def _bool(value, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise config.ConfigError(f"{where}: expected true or false, got {value!r}")
+    return value

@@ -1,0 +1,212 @@
+"""The interface contract of the gridnav graph: every topic and service, its type and its QoS.
+
+Every node, tool, test and benchmark takes names, types and QoS profiles from
+here; docs/interfaces.md is this module's table (``python -m
+gridnav_core.interfaces`` prints it, and a test holds the two together).
+
+Names are relative, so a robot's whole graph runs under a namespace unchanged
+(``--ros-args -r __ns:=/robot1`` gives ``/robot1/grid_state``); in the root
+namespace ``grid_state`` is ``/grid_state``. Message and QoS classes are
+imported only when asked for, so this module loads without a ROS graph.
+
+The ``/grid_state`` wire format is the grid world's state encoding
+(:mod:`gridnav_core.gridworld`): a ``std_msgs/UInt8MultiArray`` of
+rows x cols x bits bytes of 0/1, laid out by :func:`state_layout`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS profile, described without rclpy (``profile()`` builds the real one)."""
+
+    reliability: str      # reliable | best_effort
+    durability: str       # volatile | transient_local
+    depth: int            # keep last this many
+    why: str = ""
+
+    def profile(self):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+                          reliability=getattr(ReliabilityPolicy, self.reliability.upper()),
+                          durability=getattr(DurabilityPolicy, self.durability.upper()))
+
+    def describe(self) -> str:
+        durability = ", transient local" if self.durability == "transient_local" else ""
+        return f"{self.reliability.replace('_', ' ')}{durability}, keep last {self.depth}"
+
+
+def latched(depth: int = 1) -> Qos:
+    """Reliable, transient local: a late subscriber still gets the last ``depth`` messages."""
+    return Qos("reliable", "transient_local", depth, "a late subscriber still gets the last value(s)")
+
+
+#: Camera frames: keep last 1, so a frame that arrives while one is being read replaces the
+#: waiting one instead of queueing behind it. Reliable, not the usual sensor-data best effort:
+#: a 640x512 bgr8 frame is about 1 MB, many UDP fragments, and with Fast DDS's default buffers
+#: a best-effort reader on this machine got 22 of 150 frames sent 30 ms apart (reliable: 150 of
+#: 150). A camera that publishes best effort needs perception's
+#: ``qos_overrides./camera/image_raw.subscription.reliability:=best_effort``.
+IMAGE = Qos("reliable", "volatile", 1, "the newest frame replaces a waiting one")
+#: The newest state and pose: every reader gets the newest one, and a late reader gets none
+#: rather than a stale one (the agent must not act on an old world).
+NEWEST = Qos("reliable", "volatile", 1, "the newest value only; none that is stale")
+#: What the bridge reads poses with: best effort accepts a reliable publisher too.
+NEWEST_BEST_EFFORT = Qos("best_effort", "volatile", 1, "the newest pose, from any publisher")
+#: Commands: none lost, in order.
+COMMANDS = Qos("reliable", "volatile", 10, "none lost")
+#: Events for people and tools (JSON per episode, progress).
+EVENTS = Qos("reliable", "volatile", 100, "none lost while a reader is there")
+#: Ground truth of each frame, for tests.
+GROUND_TRUTH = Qos("reliable", "volatile", 10, "")
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str                 # relative: resolved against the node's namespace
+    type: str                 # package/msg/Type
+    qos: Qos                  # what the publisher offers (and readers use, unless reader_qos)
+    publishers: str
+    readers: str
+    meaning: str
+    reader_qos: Qos | None = None
+
+    @property
+    def msg_type(self):
+        return import_type(self.type)
+
+    def pub_qos(self):
+        return self.qos.profile()
+
+    def sub_qos(self):
+        return (self.reader_qos or self.qos).profile()
+
+    def absolute(self, namespace: str = "") -> str:
+        """The full name under ``namespace`` ("" or "/" is the root)."""
+        return absolute_name(self.name, namespace)
+
+
+@dataclass(frozen=True)
+class Service:
+    name: str
+    type: str                 # package/srv/Type
+    server: str
+    meaning: str
+
+    @property
+    def srv_type(self):
+        return import_type(self.type)
+
+    def absolute(self, namespace: str = "") -> str:
+        return absolute_name(self.name, namespace)
+
+
+def absolute_name(name: str, namespace: str = "") -> str:
+    namespace = namespace.strip("/")
+    return f"/{namespace}/{name}" if namespace else f"/{name}"
+
+
+def import_type(type_name: str):
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+# ------------------------------------------------------------------ the graph's topics
+CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", IMAGE, "sim (or a camera driver)", "perception",
+                     "the overhead camera: bgr8 (rgb8 accepted), 640x512 for the default calibration")
+GRID_STATE = Topic("grid_state", "std_msgs/msg/UInt8MultiArray", NEWEST, "perception", "agent",
+                   "the grid state: layout dims rows, cols, bits; rows x cols x bits bytes of 0/1",
+                   reader_qos=COMMANDS)
+ROBOT_POSE = Topic("robot_pose", "geometry_msgs/msg/Pose2D", NEWEST, "perception", "firebird_bridge",
+                   "x column, y row (cells), theta clockwise from north (rad, in (-pi, pi])",
+                   reader_qos=NEWEST_BEST_EFFORT)
+ACTION = Topic("action", "std_msgs/msg/UInt8", COMMANDS, "agent", "firebird_bridge (sim in direct mode)",
+               "the heading to move to: 0..7 = N, NE, E, SE, S, SW, W, NW")
+MOVE_DONE = Topic("move_done", "std_msgs/msg/UInt32", latched(), "firebird_bridge (sim in direct mode)", "agent",
+                  "moves finished so far; 0 at start-up")
+FIREBIRD_STATUS = Topic("firebird/status", "std_msgs/msg/String", latched(), "firebird_bridge", "people",
+                        "idle, moving or disconnected")
+AGENT_EPISODE = Topic("agent/episode", "std_msgs/msg/String", EVENTS, "agent", "people, tools",
+                      "one JSON object per episode the agent saw end")
+TRAINER_PROGRESS = Topic("trainer/progress", "std_msgs/msg/String", EVENTS, "trainer", "people, tools",
+                         "one JSON object per progress report, test evaluation and the end")
+SIM_EPISODE = Topic("sim/episode", "std_msgs/msg/String", latched(100), "sim", "bringup, tools, tests",
+                    "one JSON object per finished episode (docs/sim.md)")
+SIM_SERIAL_PORT = Topic("sim/serial_port", "std_msgs/msg/String", latched(), "sim (serial mode)", "bringup",
+                        "the path of the emulated robot's pseudo-terminal")
+SIM_POSE = Topic("sim/pose", "geometry_msgs/msg/Pose2D", GROUND_TRUTH, "sim", "tests",
+                 "ground truth: the pose as drawn in each frame")
+SIM_GRID_STATE = Topic("sim/grid_state", "std_msgs/msg/UInt8MultiArray", GROUND_TRUTH, "sim", "tests",
+                       "ground truth: the grid state of each frame, laid out as /grid_state")
+
+RESET = Service("reset", "std_srvs/srv/Trigger", "sim", "start the next episode now; the reply's message is its "
+                "layout as JSON")
+SET_LEARNING = Service("agent/set_learning", "std_srvs/srv/SetBool", "agent (train mode)",
+                       "true: learn with exploration; false: greedy, not learning")
+
+TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STATUS, AGENT_EPISODE, TRAINER_PROGRESS,
+          SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE)
+SERVICES = (RESET, SET_LEARNING)
+
+
+# ------------------------------------------------------------------ the /grid_state layout
+STATE_DIMS = ("rows", "cols", "bits")
+
+
+def state_layout(rows: int, cols: int, bits: int):
+    """The layout of ``/grid_state``: rows x cols x bits, row-major, feature ``bits * (r * cols + c) + b``."""
+    from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
+    sizes = (rows, cols, bits)
+    return MultiArrayLayout(dim=[
+        MultiArrayDimension(label=label, size=size, stride=int(np.prod(sizes[i:])))
+        for i, (label, size) in enumerate(zip(STATE_DIMS, sizes))], data_offset=0)
+
+
+def state_message(state: np.ndarray, rows: int, cols: int, bits: int):
+    """A ``/grid_state`` message of a state's bits."""
+    import array
+
+    from std_msgs.msg import UInt8MultiArray
+    msg = UInt8MultiArray(layout=state_layout(rows, cols, bits))
+    msg.data = array.array("B", np.asarray(state, dtype=np.uint8).tobytes())  # bytes, not a list: cheaper
+    return msg
+
+
+class StateError(ValueError):
+    """A ``/grid_state`` message that does not carry a state of the expected arena."""
+
+
+def read_state(msg, rows: int, cols: int, bits: int) -> np.ndarray:
+    """The (rows * cols * bits,) uint8 bits of a ``/grid_state`` message; StateError says what is wrong."""
+    dims = [(d.label, int(d.size)) for d in msg.layout.dim]
+    if dims and dims != list(zip(STATE_DIMS, (rows, cols, bits))):
+        shown = " x ".join(f"{label} {size}" for label, size in dims)
+        raise StateError(f"must carry a state of rows {rows} x cols {cols} x bits {bits} (this arena), got {shown}")
+    data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    if data.size != rows * cols * bits:
+        raise StateError(f"must carry {rows * cols * bits} bits of 0/1 (a {rows}x{cols} arena), got {data.size} values")
+    if data.max(initial=0) > 1:
+        raise StateError(f"must carry bits of 0/1, got values up to {data.max()}")
+    return data
+
+
+def markdown_table() -> str:
+    """docs/interfaces.md's tables."""
+    lines = ["| topic | type | QoS | from | to | what |", "|---|---|---|---|---|---|"]
+    for t in TOPICS:
+        qos = t.qos.describe() + (f" (read {t.reader_qos.describe()})" if t.reader_qos else "")
+        lines.append(f"| `{t.name}` | {t.type} | {qos} | {t.publishers} | {t.readers} | {t.meaning} |")
+    lines += ["", "| service | type | server | what |", "|---|---|---|---|"]
+    for s in SERVICES:
+        lines.append(f"| `{s.name}` | {s.type} | {s.server} | {s.meaning} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_table())
