@@ -1,6 +1,6 @@
 # bringup: the whole graph, one process per node, from this one file.
 #
-#   ros2 run gridnav_sim bringup [--episodes N] [--world grid|physical]
+#   ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical]
 #        [--mode serial|direct] [--policy PATH] [--time-scale K] [--domain-id D]
 #
 # Options on the command line win over this file. See docs/sim.md.

@@ -43,10 +43,10 @@ episode:
 
 scenarios:
   # Tables II-IV: fixed-fixed, fixed-dynamic, dynamic-dynamic (obstacles-start:
-  # what stays the same from one episode to the next). Obstacle counts of the
-  # tables' columns; "random" is the last column of Table IV: a count drawn
-  # uniformly from [min, max] for every layout.
-  obstacle_counts: [2, 4, 6, 8]
+  # what stays the same from one episode to the next), each with a fixed
+  # obstacle count (the tables' columns, config/paper_tables.yaml) or "random",
+  # the last column of Table IV: a count drawn uniformly from [min, max] for
+  # every layout.
   random_obstacles: {min: 1, max: 8}
   # Layouts are drawn ahead of time in chunks of this many (speed only: each
   # episode still gets a fresh, independently drawn layout).

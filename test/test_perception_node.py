@@ -19,7 +19,7 @@ from std_msgs.msg import UInt8MultiArray
 from gridnav_core import image as image_codec, interfaces as ifc
 from gridnav_sim.layouts import LayoutSampler
 from gridnav_core.gridworld import GridSpec
-from gridnav_sim.render import ArenaRenderer
+from gridnav_sim.render import ArenaRenderer, RenderStyle
 from launch_harness import NodeProcess
 
 SPEC = GridSpec.from_config()
@@ -103,8 +103,13 @@ def test_frames_in_bgr8_and_rgb8_give_the_simulators_state_and_the_pose(rig):
 
 
 def test_a_best_effort_camera_is_served_through_the_standard_qos_override(probe, domain_id):
+    # 320x256 frames: best effort drops a 1 MB frame's fragments on a loaded machine (the reason
+    # the default is reliable); a quarter of that arrives, and the override is what is tested.
+    w, h = 320, 256
     node = NodeProcess("perception", domain_id=domain_id,
-                       params={"qos_overrides./camera/image_raw.subscription.reliability": "best_effort"})
+                       params={"qos_overrides./camera/image_raw.subscription.reliability": "best_effort",
+                               "image_width": w, "image_height": h,
+                               "arena_corners": [0.0, 0.0, float(w), 0.0, float(w), float(h), 0.0, float(h)]})
     try:
         probe.wait_for_node("perception", timeout=15)
         rig = Rig(probe, node)
@@ -112,7 +117,9 @@ def test_a_best_effort_camera_is_served_through_the_standard_qos_override(probe,
         rig.images = probe.publisher(ifc.CAMERA_IMAGE, qos=qos_profile_sensor_data)
         probe.wait_for_subscriber(rig.images)
         agent, obstacles = (2, 8), [(5, 5)]
-        rig.send_until_state(image(agent, 1.0, obstacles, "rgb8"), SPEC.encode(agent, obstacles, dtype=np.uint8))
+        small = ArenaRenderer(SPEC, RenderStyle.from_config(width=w, height=h)).render_cell(agent, 1.0, obstacles)
+        rig.send_until_state(image_codec.fill(Image(), small, "rgb8"), SPEC.encode(agent, obstacles, dtype=np.uint8),
+                             timeout=30.0)
     finally:
         node.stop()
 

@@ -280,8 +280,9 @@ def test_hz_reports_the_rate_until_ctrl_c(domain_id, probe):
                          r"std dev: ([\d.]+)s window: (\d+)", out)
     assert len(reports) >= 2, out
     for rate, lo, hi, std, window in reports:
-        # 20 Hz published; loose bounds, the machine is shared with training jobs.
-        assert 10.0 < float(rate) < 30.0 and float(lo) <= 1 / float(rate) <= float(hi), out
+        # 20 Hz published; loose bounds, the machine is shared with training jobs. The mean period
+        # lies between min and max; each is printed to 3 decimals, so allow half of the last one.
+        assert 10.0 < float(rate) < 30.0 and float(lo) - 5e-4 <= 1 / float(rate) <= float(hi) + 5e-4, out
         assert 2 <= int(window) <= 40
 
 

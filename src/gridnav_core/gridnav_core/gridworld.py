@@ -59,7 +59,6 @@ class GridSpec:
     headings: tuple[str, ...]
     rewards: Rewards
     max_steps: int
-    obstacle_counts: tuple[int, ...]
     random_obstacles: tuple[int, int]
     layout_chunk: int
     diagonal_past_obstacle: str = "pass"   # pass | collide (config/gridnav.yaml, actions)
@@ -82,7 +81,6 @@ class GridSpec:
                 headings=tuple(cfg["actions"]["headings"]),
                 rewards=Rewards(**{k: float(rewards[k]) for k in Rewards.__dataclass_fields__}),
                 max_steps=int(cfg["episode"]["max_steps"]),
-                obstacle_counts=tuple(int(n) for n in scen["obstacle_counts"]),
                 random_obstacles=(int(rnd["min"]), int(rnd["max"])),
                 layout_chunk=int(scen["layout_chunk"]),
                 diagonal_past_obstacle=str(cfg["actions"].get("diagonal_past_obstacle", "pass")),
