@@ -2,12 +2,17 @@
 
     ros2 run gridnav_agent reproduce --table IV --preset paper
     ros2 run gridnav_agent reproduce --table all --preset paper --jobs 2
+    ros2 run gridnav_agent reproduce --table IV --seeds 5 --backend ray [--address ADDR]
     ros2 run gridnav_agent reproduce --table II --quick
 
-One training run per column (and per seed) with the table's last row as its
-budget, evaluated at every row; the printed tables hold our accuracy with
-the paper's beside it, and the markdown, the raw JSON and the plots go to
-``docs/results/<preset>/`` (or ``--out``).
+One training run (a job) per column and seed, with the table's last row as its
+budget, evaluated at every row. Jobs run in worker processes (``--backend
+multiprocessing``, ``--jobs`` at a time) or as Ray tasks of one CPU each
+(``--backend ray``, on a local Ray or on the cluster at ``--address``). Each
+job's result is written to ``<out>/jobs/`` the moment it ends, and a rerun
+skips every job whose result is there, so a long run can be stopped and
+continued. The tables (mean over seeds, the spread, the paper's value beside
+each), the raw JSON and the plots go to ``docs/results/<preset>/`` (or ``--out``).
 """
 
 from __future__ import annotations
@@ -18,8 +23,10 @@ import multiprocessing as mp
 import platform
 import sys
 import time
-from dataclasses import dataclass
+import traceback
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -42,8 +49,13 @@ class Job:
     device: str
 
 
+    @property
+    def key(self) -> str:
+        return f"table_{self.table}-col_{self.column}-seed_{self.seed}"
+
+
 def run_job(job: Job) -> dict:
-    """One training run, evaluated at the table's rows (runs in a worker process)."""
+    """One training run, evaluated at the table's rows (runs in a worker process or a Ray task)."""
     from .trainer import RunSettings, Trainer
 
     run = RunSettings(scenario=job.scenario, obstacles=job.column, episodes=max(job.rows), preset=job.preset,
@@ -104,7 +116,7 @@ def render_table(name: str, cells: dict, results: list[dict], markdown: bool) ->
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     else:
         lines.append(f"TABLE {name}: {t['title']} ({t['scenario']})")
-        lines.append("  ".join(f"{h:>15}" for h in head))
+        lines.append("  ".join(f"{h:>19}" for h in head))
     missed = 0
     for row, paper_row in t["rows"].items():
         if not any((name, c, int(row)) in cells for c in columns):
@@ -118,8 +130,9 @@ def render_table(name: str, cells: dict, results: list[dict], markdown: bool) ->
             below = cell["accuracy"] + 1e-9 < paper
             missed += below
             mark = " ▼" if below else ""
-            out.append(f"{cell['accuracy']:.1f} ({paper:.1f}){mark}")
-        lines.append(("| " + " | ".join(out) + " |") if markdown else "  ".join(f"{x:>15}" for x in out))
+            spread = f" ±{cell['std']:.1f}" if cell["seeds"] > 1 else ""
+            out.append(f"{cell['accuracy']:.1f}{spread} ({paper:.1f}){mark}")
+        lines.append(("| " + " | ".join(out) + " |") if markdown else "  ".join(f"{x:>19}" for x in out))
     walls = {}
     for res in results:
         if res["table"] == name:
@@ -127,7 +140,8 @@ def render_table(name: str, cells: dict, results: list[dict], markdown: bool) ->
     seeds = max((cells[k]["seeds"] for k in cells if k[0] == name), default=0)
     ratio_row = [f"{c}: {np.nanmean([cells[k]['path_cost_ratio'] for k in cells if k[0] == name and k[1] == c]):.3f}"
                  for c in columns if any(k[0] == name and k[1] == c for k in cells)]
-    summary = (f"{seeds} seed(s) per cell; cells below the paper: {missed} (marked ▼). "
+    summary = (f"{seeds} seed(s) per cell" + (" (mean ±standard deviation over seeds)" if seeds > 1 else "")
+               + f"; cells whose mean is below the paper: {missed} (marked ▼). "
                f"Training wall time per run (s), by column: "
                + ", ".join(f"{c}: {np.mean(w):.0f}" for c, w in walls.items())
                + ". Mean path-cost ratio over the rows, by column: " + ", ".join(ratio_row) + ".")
@@ -170,7 +184,11 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help=f"first {QUICK_ROWS} rows, at most {QUICK_SEEDS} seeds, "
                         f"{QUICK_TEST_EPISODES} test episodes: a smoke run")
     parser.add_argument("--test-episodes", type=int, default=1000)
-    parser.add_argument("--jobs", type=int, default=1, help="training runs in parallel (one core each)")
+    parser.add_argument("--jobs", type=int, default=1, help="multiprocessing: training runs in parallel (one core each)")
+    parser.add_argument("--backend", choices=("multiprocessing", "ray"), default="multiprocessing",
+                        help="where jobs run: worker processes here (default) or Ray tasks (one CPU each)")
+    parser.add_argument("--address", default=None,
+                        help="ray: the cluster to run on (e.g. ray://head:10001 or auto); default: a local Ray")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default=None, help="output folder (default docs/results/<preset>, or runs/quick-... in quick mode)")
     args = parser.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
@@ -189,16 +207,30 @@ def main(argv=None) -> int:
     print(f"{len(jobs)} training runs ({', '.join(tables)}), preset {args.preset}, {args.jobs} at a time", flush=True)
 
     start = time.time()
-    results = []
-    if args.jobs > 1:
-        with mp.get_context("spawn").Pool(args.jobs) as pool:
-            for res in pool.imap_unordered(run_job, jobs):
-                results.append(res)
-                _report(res, len(results), len(jobs), start)
-    else:
-        for job in jobs:
-            results.append(run_job(job))
-            _report(results[-1], len(results), len(jobs), start)
+    results, todo = finished_results(jobs, out)
+    if results:
+        print(f"{len(results)} of {len(jobs)} jobs already done in {out / 'jobs'}; running the other {len(todo)}",
+              flush=True)
+    failures: list[str] = []
+
+    def on_result(job: Job, res: dict | None, error: str | None) -> None:
+        if error is not None:
+            failures.append(f"{job.key}: {error}")
+            print(f"[failed] {job.key}: {error}", flush=True)
+            return
+        save_result(out, job, res)
+        results.append(res)
+        _report(res, len(results), len(jobs), start)
+
+    try:
+        if args.backend == "ray":
+            run_on_ray(todo, on_result, args.address)
+        else:
+            run_locally(todo, on_result, args.jobs)
+    except KeyboardInterrupt:
+        print(f"\nreproduce: stopped; {len(results)} of {len(jobs)} jobs are saved in {out / 'jobs'} and a rerun "
+              "continues from there", file=sys.stderr)
+        return 130
     cells = aggregate(results)
     machine = f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores, Python {platform.python_version()}"
     for name in tables:
@@ -217,7 +249,83 @@ def main(argv=None) -> int:
             {"command": command, "machine": machine, "preset": args.preset,
              "runs": [r for r in results if r["table"] == name]}, indent=1))
     print(f"\nwrote {out}/table_*.md, .png, .json")
+    if failures:
+        print(f"reproduce: {len(failures)} job(s) failed:\n  " + "\n  ".join(failures), file=sys.stderr)
+        return 1
     return 0
+
+
+# ------------------------------------------------------------------ running jobs
+def finished_results(jobs: list[Job], out: Path) -> tuple[list[dict], list[Job]]:
+    """The results already in ``out/jobs`` for exactly these jobs, and the jobs still to run."""
+    done, todo = [], []
+    for job in jobs:
+        path = out / "jobs" / f"{job.key}.json"
+        try:
+            saved = json.loads(path.read_text())
+            same = saved["job"] == json.loads(json.dumps(asdict(job)))
+        except (OSError, ValueError, KeyError, TypeError):
+            same = False
+        (done.append(saved["result"]) if same else todo.append(job))
+    return done, todo
+
+
+def save_result(out: Path, job: Job, result: dict) -> None:
+    """One job's result, written atomically the moment the job ends."""
+    folder = out / "jobs"
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{job.key}.json.tmp"
+    from .checkpoint import git_revision
+    tmp.write_text(json.dumps({"job": asdict(job), "result": result, "revision": git_revision(),
+                               "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, indent=1))
+    tmp.replace(folder / f"{job.key}.json")
+
+
+Report = Callable[[Job, "dict | None", "str | None"], None]
+
+
+def _run_or_error(job: Job) -> tuple[Job, dict | None, str | None]:
+    try:
+        return job, run_job(job), None
+    except Exception as exc:   # one bad job must not take the others down
+        return job, None, f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
+
+
+def run_locally(jobs: Iterable[Job], on_result: Report, parallel: int) -> None:
+    """The default backend: ``parallel`` worker processes (spawned, one CPU each), or this one."""
+    jobs = list(jobs)
+    if parallel > 1 and len(jobs) > 1:
+        with mp.get_context("spawn").Pool(min(parallel, len(jobs))) as pool:
+            for job, res, error in pool.imap_unordered(_run_or_error, jobs):
+                on_result(job, res, error)
+    else:
+        for job in jobs:
+            on_result(*_run_or_error(job))
+
+
+def run_on_ray(jobs: Iterable[Job], on_result: Report, address: str | None = None) -> None:
+    """Every job as a Ray task of one CPU, on a local Ray (default) or the cluster at ``address``."""
+    try:
+        import ray
+    except ImportError:
+        raise SystemExit("reproduce: error: --backend ray needs Ray: pip install -r requirements-ray.txt "
+                         "(make test-ray installs it)") from None
+    jobs = list(jobs)
+    ray.init(address=address or None, include_dashboard=False, log_to_driver=False,
+             ignore_reinit_error=True)
+    try:
+        task = ray.remote(num_cpus=1)(_run_or_error)
+        pending = {task.remote(job): job for job in jobs}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready[0])
+            try:
+                _, res, error = ray.get(ready[0])
+            except ray.exceptions.RayError as exc:   # the worker died (out of memory, a lost node)
+                res, error = None, f"Ray: {str(exc).splitlines()[0]}"
+            on_result(job, res, error)
+    finally:
+        ray.shutdown()
 
 
 def _report(res: dict, done: int, total: int, start: float) -> None:
