@@ -15,7 +15,8 @@
     device: cpu                 # cpu | cuda
     threads: 1                  # torch threads (1 keeps small updates steady on 2 cores)
     test_episodes: 1000         # test episodes per evaluation (seeds never used in training)
-    eval_every: 1000            # episodes between evaluations (and checkpoints)
+    eval_every: 1000            # episodes between evaluations (each saves a checkpoint); 0: at the end only
+    checkpoint_every_s: 30.0    # seconds between saves of checkpoints/latest.pt besides evaluations (a kill loses less)
     resume: ""                  # checkpoint to continue from; "auto" = run_dir/checkpoints/latest.pt
     tensorboard: true           # write TensorBoard events under run_dir/tensorboard
     progress_interval: 1.0      # seconds between progress messages on /trainer/progress

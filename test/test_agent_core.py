@@ -181,7 +181,9 @@ def test_resume_continues_the_episode_count(tmp_path):
         assert torch.equal(resumed.learner.online.state_dict()[k], v)
     while not resumed.done:
         resumed.train_for(5)
-    assert [h["milestone"] for h in resumed.history] == [450, 600]
+    # The curve continues across the resume: the first run's evaluations (0 and the early ones
+    # included) come back with the checkpoint, then the new ones follow.
+    assert [h["milestone"] for h in resumed.history] == [0, 100, 150, 300, 450, 600]
     with pytest.raises(checkpoint.CheckpointError, match="holds a mlp 240-164-150-8"):
         Trainer(RunSettings(episodes=600, preset="fast", resume=str(latest), tensorboard=False))
 

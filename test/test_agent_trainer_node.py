@@ -23,13 +23,17 @@ def test_trainer_runs_to_its_budget_and_fills_the_run_dir(domain_id, probe, tmp_
     done = probe.wait_for("/trainer/progress", lambda m: json.loads(m.data)["event"] == "done", timeout=120)
     assert node.proc.wait(30) == 0, node.output()
     events = [json.loads(m.data) for m in probe.messages("/trainer/progress")]
-    assert [e["milestone"] for e in events if e["event"] == "eval"] == [300, 600]
+    # The run dir has every evaluation: before training, the early points of the curve, then
+    # every eval_every; the topic has those published after the probe found the trainer.
+    rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
+    assert [int(r["milestone"]) for r in rows] == [0, 100, 200, 300, 600]
+    heard = [e["milestone"] for e in events if e["event"] == "eval"]
+    assert heard and heard == [0, 100, 200, 300, 600][-len(heard):]
     assert any(e["event"] == "progress" for e in events)
     summary = json.loads(done.data)
     assert 0.0 <= summary["accuracy"] <= 1.0 and summary["policy"] == str(run_dir / "policy.pt")
     assert load_policy(run_dir / "policy.pt").metadata["scenario"] == "fixed-dynamic"
-    rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
-    assert [int(r["episodes"]) >= m for r, m in zip(rows, (300, 600))] == [True, True]
+    assert [int(r["episodes"]) >= int(r["milestone"]) for r in rows] == [True] * 5
     assert {"episodes", "steps", "epsilon", "loss", "accuracy", "path_cost_ratio", "wall_time"} <= set(rows[0])
     assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
     assert (run_dir / "accuracy.png").exists()

@@ -14,6 +14,7 @@ simulator: its logic is :mod:`gridnav_agent.online`.
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from . import checkpoint
 from .learner import DQNLearner, LearnerSettings
 from .networks import build_network, describe
 from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
-from .policy import load_policy, network_for
+from .policy import check_serves, load_network, load_policy
 from .presets import load_preset
 
 DESCRIPTIONS = {
@@ -60,8 +61,7 @@ class AgentNode(Node):
         super().__init__("agent", **kwargs)
         p = plumbing.declare_parameters(self, "agent_node.yaml", DESCRIPTIONS)
         self.p = p
-        if p.mode not in ("infer", "train"):
-            raise plumbing.ParameterError(f"parameter 'mode' must be infer or train, got {p.mode!r}")
+        self._check(p)
         self.spec = GridSpec.from_config()
         self.gate = StepGate(p.state_timeout, p.move_timeout, p.state_delay)
         self.online: OnlineLearner | None = None
@@ -72,6 +72,7 @@ class AgentNode(Node):
                                                  "`ros2 run gridnav_agent trainer`)")
                 self.policy = load_policy(p.policy, p.device)
                 self.metadata = self.policy.metadata
+                check_serves(self.metadata, self.spec, p.policy)
                 charge = False
             else:
                 self._setup_training(p)
@@ -91,16 +92,38 @@ class AgentNode(Node):
         self.create_timer(0.02, self._on_tick)
         if self.online is not None:
             self.create_service(ifc.SET_LEARNING.srv_type, ifc.SET_LEARNING.name, self._on_set_learning)
+        self.paused = False
+        self.create_service(ifc.AGENT_PAUSE.srv_type, ifc.AGENT_PAUSE.name, self._on_pause)
         self.get_logger().info(f"{p.mode} mode with {self.metadata.get('network_shape')} "
                                f"({p.policy or 'random weights'}); waiting for /grid_state and /move_done")
+
+    @staticmethod
+    def _check(p) -> None:
+        name = "agent"
+        plumbing.require(p.mode in ("infer", "train"), name, f"mode must be infer or train, got {p.mode!r}")
+        for key in ("state_timeout", "move_timeout"):
+            value = getattr(p, key)
+            plumbing.require(math.isfinite(value) and value > 0, name,
+                             f"{key} must be a positive number of seconds, got {value}")
+        plumbing.require(math.isfinite(p.state_delay) and p.state_delay >= 0, name,
+                         f"state_delay must be a number of seconds >= 0, got {p.state_delay}")
+        plumbing.require(0 <= p.epsilon_end <= p.epsilon_start <= 1, name,
+                         f"exploration needs 0 <= epsilon_end <= epsilon_start <= 1, got {p.epsilon_start} "
+                         f"and {p.epsilon_end}")
+        plumbing.require(p.lr >= 0, name, f"lr must be 0 (the preset's) or positive, got {p.lr}")
+        for key in ("batch_size", "buffer_size"):
+            plumbing.require(getattr(p, key) >= 1, name, f"{key} must be at least 1, got {getattr(p, key)}")
+        for key in ("epsilon_decay_episodes", "learning_starts", "updates_per_move", "checkpoint_every"):
+            plumbing.require(getattr(p, key) >= 0, name, f"{key} must be 0 or more, got {getattr(p, key)}")
+        plumbing.require(p.device == "cpu" or p.device.startswith("cuda"), name,
+                         f"device must be cpu or cuda[:N], got {p.device!r}")
 
     def _setup_training(self, p) -> None:
         self.preset = load_preset(p.preset)
         if p.policy:
-            payload = checkpoint.load(p.policy, p.device)
+            net, payload = load_network(p.policy, p.device)   # every shape and value checked
             self.metadata = payload["metadata"]
-            net = network_for(self.metadata)
-            net.load_state_dict(payload["state_dict"])
+            check_serves(self.metadata, self.spec, p.policy)
         else:
             net = build_network(self.preset.network, self.spec)
             self.metadata = {"network": self.preset.network.to_dict(),
@@ -142,6 +165,14 @@ class AgentNode(Node):
         if self.online is not None:
             self.online.update_some(UPDATES_PER_TICK)
 
+    def _on_pause(self, request, response):
+        """Hold the robot between moves (true) or go on (false): a move under way is finished."""
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = "paused: no new action until released" if self.paused else "running"
+        self.get_logger().info(f"agent {response.message}")
+        return response
+
     def _on_set_learning(self, request, response):
         self.online.explore = bool(request.data)
         response.success = True
@@ -152,7 +183,8 @@ class AgentNode(Node):
     # ------------------------------------------------------------------ logic
     def _maybe_act(self) -> None:
         now = time.monotonic()
-        if self._state is None or not self.gate.may_act(self._state_time, now):
+        # Paused: pictures are left unread, so the first one after the release is scored and acted on.
+        if self.paused or self._state is None or not self.gate.may_act(self._state_time, now):
             return
         obs = self._state.astype(np.float32)
         self._state = None  # each state is used once

@@ -6,6 +6,7 @@ checkpoint never runs code from the file.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import subprocess
@@ -21,6 +22,10 @@ VERSION = 1
 
 class CheckpointError(ValueError):
     """A file that is not a readable gridnav checkpoint."""
+
+
+class CheckpointWriteError(OSError):
+    """A checkpoint could not be written (a full disk, a read-only folder); the old file is intact."""
 
 
 def git_revision() -> str:
@@ -41,18 +46,37 @@ def save(path: str | os.PathLike, state_dict: dict, metadata: dict[str, Any],
     json.dumps(metadata)  # fail now, not at load time, if metadata is not JSON-able
     payload = {"format": FORMAT, "version": VERSION, "metadata": metadata, "state_dict": state_dict}
     payload.update(extra or {})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # Serialised in memory first: torch's zip writer reports a full disk as an opaque
+    # RuntimeError, a plain write says "No space left on device".
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    data = buffer.getbuffer()
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.fchmod(fd, 0o666 & ~_umask())   # what open() would have given (mkstemp makes 0600)
         with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as exc:
+        if tmp is not None:
+            try:
+                Path(tmp).unlink(missing_ok=True)
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            raise CheckpointWriteError(f"cannot write checkpoint {path}: {exc.strerror or exc}") from exc
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def load(path: str | os.PathLike, device: str = "cpu") -> dict[str, Any]:

@@ -295,12 +295,19 @@ def run_locally(jobs: Iterable[Job], on_result: Report, parallel: int) -> None:
     """The default backend: ``parallel`` worker processes (spawned, one CPU each), or this one."""
     jobs = list(jobs)
     if parallel > 1 and len(jobs) > 1:
-        with mp.get_context("spawn").Pool(min(parallel, len(jobs))) as pool:
+        # Workers ignore Ctrl-C (the terminal sends it to the whole process group): this process
+        # handles it, once, and the pool is terminated on the way out.
+        with mp.get_context("spawn").Pool(min(parallel, len(jobs)), initializer=_ignore_sigint) as pool:
             for job, res, error in pool.imap_unordered(_run_or_error, jobs):
                 on_result(job, res, error)
     else:
         for job in jobs:
             on_result(*_run_or_error(job))
+
+
+def _ignore_sigint() -> None:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_on_ray(jobs: Iterable[Job], on_result: Report, address: str | None = None) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,10 +29,11 @@ from . import checkpoint
 from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate
 from .learner import DQNLearner, LearnerSettings, linear_schedule
 from .networks import build_network, describe
+from .policy import check_serves, load_network
 from .presets import NetworkSpec, Preset, load_preset
 from .replay import ReplayBuffer
 
-METRIC_FIELDS = ["episodes", "steps", "updates", "epsilon", "loss", "accuracy", "path_cost_ratio",
+METRIC_FIELDS = ["milestone", "episodes", "steps", "updates", "epsilon", "loss", "accuracy", "path_cost_ratio",
                  "collision_rate", "timeout_rate", "wall_time"]
 
 
@@ -48,12 +50,34 @@ class RunSettings:
     device: str = "cpu"
     threads: int = 1              # torch threads; 1 keeps small updates steady on 2 cores
     test_episodes: int = 1000
-    eval_every: int = 1000        # episodes between test evaluations
-    eval_at: tuple[int, ...] = () # extra milestones (a table's rows)
+    eval_every: int = 1000        # episodes between test evaluations (0: only eval_at and the end)
+    eval_at: tuple[int, ...] = () # extra milestones (a table's rows, a benchmark's grid)
+    # With eval_every: evaluations before training and early on, so the curve shows learning.
+    eval_early: tuple[int, ...] = (0, 100, 200, 300, 500, 700)
     run_dir: str | None = None
     resume: str = ""              # checkpoint to continue from ("" = fresh start)
     tensorboard: bool = True
     diagonal_past_obstacle: str = ""  # pass | collide; "" = config/gridnav.yaml's
+    checkpoint_every_s: float = 30.0  # seconds between saves of checkpoints/latest.pt, besides evaluations
+
+    def check(self) -> None:
+        """ValueError naming the first setting that cannot work."""
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be positive, got {self.episodes}")
+        if not (self.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", self.device)):
+            raise ValueError(f"device must be cpu, cuda or cuda:N, got {self.device!r}")
+        if self.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError(f"device {self.device!r} asked for but CUDA is not available here")
+        if self.threads < 1:
+            raise ValueError(f"threads must be at least 1, got {self.threads}")
+        if self.test_episodes < 1:
+            raise ValueError(f"test_episodes must be at least 1, got {self.test_episodes}")
+        if self.eval_every < 0:
+            raise ValueError(f"eval_every must be 0 (evaluate at the end only) or more, got {self.eval_every}")
+        if any(m < 0 for m in self.eval_at):
+            raise ValueError(f"eval_at milestones must be 0 or more, got {list(self.eval_at)}")
+        if not self.checkpoint_every_s > 0:
+            raise ValueError(f"checkpoint_every_s must be a positive number of seconds, got {self.checkpoint_every_s}")
 
 
 @dataclass
@@ -74,12 +98,9 @@ class Trainer:
         rule = {"diagonal_past_obstacle": run.diagonal_past_obstacle} if run.diagonal_past_obstacle else {}
         self.spec = spec or GridSpec.from_config(**rule)
         self.spec.check_scenario(run.scenario, run.obstacles)
-        if run.episodes < 1:
-            raise ValueError(f"episodes must be positive, got {run.episodes}")
+        run.check()
         self.preset = p = preset if preset is not None else load_preset(run.preset)
-        if run.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ValueError(f"device {run.device!r} asked for but CUDA is not available here")
-        torch.set_num_threads(max(1, run.threads))
+        torch.set_num_threads(run.threads)
         torch.manual_seed(run.seed)
         self.rng = np.random.default_rng(run.seed)
         self.learner = DQNLearner(build_network(p.network, self.spec), LearnerSettings.from_preset(p), run.device)
@@ -95,11 +116,16 @@ class Trainer:
         self.losses: list[float] = []
         self._update_credit = 0.0
         self._wall = 0.0
-        milestones = set(run.eval_at) | set(range(run.eval_every, run.episodes + 1, run.eval_every) if run.eval_every > 0 else [])
-        self.milestones = sorted(m for m in milestones | {run.episodes} if 0 < m <= run.episodes)
+        milestones = set(run.eval_at)
+        if run.eval_every > 0:
+            milestones |= set(range(run.eval_every, run.episodes + 1, run.eval_every))
+            milestones |= {m for m in run.eval_early if m < run.eval_every}
+        self.milestones = sorted(m for m in milestones | {run.episodes} if 0 <= m <= run.episodes)
         if run.resume:
             self._resume(run.resume)
-        self._milestone_index = sum(m <= self.episodes for m in self.milestones)
+        # A milestone is due once the episode count reaches it; on resume, those reached are behind us.
+        self._milestone_index = sum(1 for m in self.milestones if m <= self.episodes and (m > 0 or self.episodes > 0))
+        self._last_save = time.perf_counter()
         self.obs = self.venv.reset()
         self.run_dir = Path(run.run_dir) if run.run_dir else None
         self._writer = None
@@ -108,7 +134,10 @@ class Trainer:
             (self.run_dir / "checkpoints").mkdir(exist_ok=True)
             if run.tensorboard:
                 from torch.utils.tensorboard import SummaryWriter  # slow import; only when asked
-                self._writer = SummaryWriter(str(self.run_dir / "tensorboard"), purge_step=self.episodes or None)
+                # On resume, events written after the checkpoint (by a run that was then killed) are
+                # dropped; those up to it, the checkpoint's own evaluation included, are kept.
+                self._writer = SummaryWriter(str(self.run_dir / "tensorboard"),
+                                             purge_step=self.episodes + 1 if self.episodes else None)
 
     # ------------------------------------------------------------------ loop
     @property
@@ -131,6 +160,10 @@ class Trainer:
         start = tick = time.perf_counter()  # tick: since when training time is being counted
         p = self.preset
         batch, starts, ratio = p.batch_size, p.learning_starts, p.updates_per_step
+        if self._milestone_due():   # the evaluation before any training (episode 0)
+            self._wall += time.perf_counter() - tick
+            self._run_milestone(on_eval)
+            tick = time.perf_counter()
         while not self.done and time.perf_counter() - start < seconds:
             obs = self.obs.copy()  # the simulator rewrites its observation buffer in place
             actions = self.act(obs, self.epsilon)
@@ -151,16 +184,27 @@ class Trainer:
                 while self._update_credit >= 1.0:
                     self.losses.append(self.learner.update(self.buffer.sample(batch)))
                     self._update_credit -= 1.0
-            if self._milestone_index < len(self.milestones) and self.episodes >= self.milestones[self._milestone_index]:
+            if self._milestone_due():
                 # wall_time counts training only: the clock stops while the test episodes run
                 self._wall += time.perf_counter() - tick
-                row = self._evaluate(self.milestones[self._milestone_index])
-                self._milestone_index += 1
-                if on_eval:
-                    on_eval(row)
+                self._run_milestone(on_eval)
+                tick = time.perf_counter()
+            elif self.run_dir and time.perf_counter() - self._last_save >= self.run.checkpoint_every_s:
+                # A kill loses at most this much training, whatever the evaluation cadence.
+                self._wall += time.perf_counter() - tick
+                self.save(self.run_dir / "checkpoints" / "latest.pt")
                 tick = time.perf_counter()
         self._wall += time.perf_counter() - tick
         return self.progress()
+
+    def _milestone_due(self) -> bool:
+        return self._milestone_index < len(self.milestones) and self.episodes >= self.milestones[self._milestone_index]
+
+    def _run_milestone(self, on_eval) -> None:
+        row = self._evaluate(self.milestones[self._milestone_index])
+        self._milestone_index += 1
+        if on_eval:
+            on_eval(row)
 
     def progress(self) -> Progress:
         return Progress(self.episodes, self.steps, self.learner.updates, self.epsilon, self._recent_loss(),
@@ -182,11 +226,18 @@ class Trainer:
                "updates": self.learner.updates, "epsilon": self.epsilon, "loss": self._recent_loss(),
                **{k: v for k, v in result.as_dict().items() if k != "episodes"},
                "wall_time": self._wall}
-        self.history.append(row)
         if self.run_dir:
+            # Saved first, recorded after: a row in metrics.csv always has its checkpoint behind it.
+            self.history.append(row)
+            try:
+                self.save(self.run_dir / "checkpoints" / f"episode_{milestone:07d}.pt")
+                self.save(self.run_dir / "checkpoints" / "latest.pt")
+            except BaseException:
+                self.history.pop()
+                raise
             self._write_metrics(row)
-            self.save(self.run_dir / "checkpoints" / f"episode_{milestone:07d}.pt")
-            self.save(self.run_dir / "checkpoints" / "latest.pt")
+        else:
+            self.history.append(row)
         if self._writer:
             for key in ("accuracy", "path_cost_ratio", "collision_rate", "timeout_rate", "epsilon", "loss"):
                 if not math.isnan(row[key]):
@@ -197,12 +248,15 @@ class Trainer:
 
     def _write_metrics(self, row: dict) -> None:
         path = self.run_dir / "metrics.csv"
-        new = not path.exists()
-        with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
-            if new:
-                w.writeheader()
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+        try:
+            new = not path.exists()
+            with path.open("a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
+                if new:
+                    w.writeheader()
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+        except OSError as exc:
+            raise checkpoint.CheckpointWriteError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
     # ----------------------------------------------------------- checkpoints
     def metadata(self) -> dict[str, Any]:
@@ -222,11 +276,14 @@ class Trainer:
         extra = {"optimizer": self.learner.optimizer.state_dict(),
                  "target_state_dict": self.learner.target.state_dict(),
                  "counters": {"episodes": self.episodes, "steps": self.steps, "updates": self.learner.updates,
-                              "wall_time": self._wall}}
-        return checkpoint.save(path, self.learner.online.state_dict(), self.metadata(), extra)
+                              "wall_time": self._wall},
+                 "history": [{k: v for k, v in row.items()} for row in self.history]}
+        saved = checkpoint.save(path, self.learner.online.state_dict(), self.metadata(), extra)
+        self._last_save = time.perf_counter()
+        return saved
 
     def _resume(self, path: str) -> None:
-        payload = checkpoint.load(path, self.run.device)
+        net, payload = load_network(path, self.run.device)   # every shape and value checked
         meta = payload["metadata"]
         try:
             same = NetworkSpec.from_mapping(meta.get("network") or {}) == self.preset.network
@@ -235,16 +292,22 @@ class Trainer:
         if not same or meta.get("grid", {}).get("n_features") != self.spec.n_features:
             raise checkpoint.CheckpointError(f"{path} holds a {meta.get('network_shape')} network; "
                                              f"preset {self.preset.name!r} builds {describe(self.preset.network, self.spec)}")
-        self.learner.online.load_state_dict(payload["state_dict"])
-        if "target_state_dict" in payload and self.learner.target is not self.learner.online:
-            self.learner.target.load_state_dict(payload["target_state_dict"])
-        if "optimizer" in payload:
-            self.learner.optimizer.load_state_dict(payload["optimizer"])
+        check_serves(meta, self.spec, path)
+        self.learner.online.load_state_dict(net.state_dict())
+        try:
+            if "target_state_dict" in payload and self.learner.target is not self.learner.online:
+                self.learner.target.load_state_dict(payload["target_state_dict"])
+            if "optimizer" in payload:
+                self.learner.optimizer.load_state_dict(payload["optimizer"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise checkpoint.CheckpointError(f"{path}: its target network or optimiser state does not fit: "
+                                             f"{str(exc).splitlines()[0]}") from None
         counters = payload.get("counters", {})
         self.episodes = int(counters.get("episodes", meta.get("episodes_trained", 0)))
         self.steps = int(counters.get("steps", 0))
         self.learner.updates = int(counters.get("updates", 0))
         self._wall = float(counters.get("wall_time", 0.0))
+        self.history = [dict(row) for row in payload.get("history", []) if isinstance(row, dict)]
         # A new stream of layouts, so resumed training does not replay the first run's episodes.
         self.venv = VectorGridWorld(self.spec, self.n_envs, self.run.scenario, self.run.obstacles,
                                     layout_seed=self.run.layout_seed, episode_seed=(self.run.seed, self.episodes))

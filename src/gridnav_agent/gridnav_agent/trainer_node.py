@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from gridnav_core import interfaces as ifc
 from gridnav_core import node as plumbing
 
-from .checkpoint import CheckpointError
+from .checkpoint import CheckpointError, CheckpointWriteError
 from .trainer import RunSettings, Trainer
 
 DESCRIPTIONS = {
@@ -36,7 +36,8 @@ DESCRIPTIONS = {
     "device": "torch device: cpu | cuda",
     "threads": "torch threads",
     "test_episodes": "test episodes per evaluation",
-    "eval_every": "episodes between evaluations and checkpoints",
+    "eval_every": "episodes between evaluations (each also saves a checkpoint); 0: at the end only",
+    "checkpoint_every_s": "seconds between saves of checkpoints/latest.pt while training, besides evaluations",
     "resume": "checkpoint to continue from; 'auto' = run_dir/checkpoints/latest.pt; '' = fresh",
     "tensorboard": "write TensorBoard events",
     "progress_interval": "seconds between progress messages",
@@ -52,17 +53,26 @@ class TrainerNode(Node):
         if resume == "auto":
             latest = Path(p.run_dir) / "checkpoints" / "latest.pt"
             resume = str(latest) if latest.exists() else ""
+        if not (math.isfinite(p.progress_interval) and p.progress_interval > 0):
+            raise plumbing.ParameterError(f"progress_interval must be a positive number of seconds, "
+                                          f"got {p.progress_interval}")
+        if not p.run_dir:
+            raise plumbing.ParameterError("run_dir must name a folder for the policy and its checkpoints")
         run = RunSettings(scenario=p.scenario, obstacles=p.obstacles, episodes=p.episodes, preset=p.preset,
                           seed=p.seed, layout_seed=p.layout_seed, device=p.device, threads=p.threads,
                           test_episodes=p.test_episodes, eval_every=p.eval_every, run_dir=p.run_dir,
-                          resume=resume, tensorboard=p.tensorboard, diagonal_past_obstacle=p.diagonal_past_obstacle)
+                          resume=resume, tensorboard=p.tensorboard, diagonal_past_obstacle=p.diagonal_past_obstacle,
+                          checkpoint_every_s=p.checkpoint_every_s)
         try:
             self.trainer = Trainer(run)
         except (ValueError, CheckpointError) as exc:
             raise plumbing.ParameterError(str(exc)) from exc
+        except OSError as exc:   # a run dir that cannot be made or written
+            raise plumbing.ParameterError(f"run_dir {p.run_dir}: {exc.strerror or exc}") from exc
         self.interval = p.progress_interval
         self.publisher = self.create_publisher(String, ifc.TRAINER_PROGRESS.name, ifc.TRAINER_PROGRESS.pub_qos())
         self.status = 0
+        self._write_failed = False
         self._last_report = 0.0
         self._bar = None
         if sys.stderr.isatty():
@@ -73,7 +83,18 @@ class TrainerNode(Node):
                                f"for {p.episodes} episodes, {how}; run dir {p.run_dir}")
 
     def work(self) -> bool:
-        """One slice of training; False once the budget is spent."""
+        """One slice of training; False once the budget is spent, or when the run dir cannot be written."""
+        try:
+            return self._work()
+        except CheckpointWriteError as exc:
+            # One line, then stop: nothing recorded that was not saved, the last checkpoint intact.
+            plumbing.log(self, f"{exc}; stopped at episode {self.trainer.episodes} (the last checkpoint saved "
+                               "before is intact)", error=True)
+            self.status = 1
+            self._write_failed = True
+            return False
+
+    def _work(self) -> bool:
         progress = self.trainer.train_for(0.25, on_eval=self._on_eval)
         now = time.monotonic()
         if now - self._last_report >= self.interval or self.trainer.done:
@@ -109,8 +130,14 @@ class TrainerNode(Node):
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-        if not self.trainer.done and self.trainer.run_dir:
-            path = self.trainer.save(self.trainer.run_dir / "checkpoints" / "latest.pt")
+        if not self.trainer.done and self.trainer.run_dir and not self._write_failed:
+            try:
+                path = self.trainer.save(self.trainer.run_dir / "checkpoints" / "latest.pt")
+            except CheckpointWriteError as exc:
+                plumbing.log(self, f"interrupted at episode {self.trainer.episodes}, and {exc}; the last checkpoint "
+                                   "saved before is intact", error=True)
+                self.status = 1
+                return
             # After Ctrl-C the context is shut down: plumbing.log prints where the logger cannot reach.
             plumbing.log(self, f"interrupted at episode {self.trainer.episodes}; saved {path} "
                                "(continue with -p resume:=auto)")

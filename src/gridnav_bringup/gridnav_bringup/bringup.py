@@ -37,6 +37,7 @@ from . import supervise
 
 BRINGUP_FILE = "bringup.yaml"
 SIM = "sim"
+BRIDGE = "firebird_bridge"   # the node that holds the robot's serial port
 PORT_LINE = re.compile(r"serial port: (\S+)")
 PLACEHOLDERS = ("{policy}", "{serial_port}")
 TRAIN_HINT = ("train one first, for example\n"
@@ -157,8 +158,10 @@ def resolve_policy(given, cwd: Path) -> Path:
 class Child:
     """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
-    def __init__(self, spec: dict, params_file: Path, env: dict, out, lock: threading.Lock, width: int):
+    def __init__(self, spec: dict, params_file: Path, env: dict, out, lock: threading.Lock, width: int,
+                 params: dict | None = None):
         self.name = spec["name"]
+        self.params = dict(params or {})
         self.port: str | None = None
         self.port_seen = threading.Event()
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
@@ -250,7 +253,7 @@ class Bringup:
                         return
                 params = {k: (port if v == "{serial_port}" else v) for k, v in params.items()}
             params_file = supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
-            child = Child(dict(spec), params_file, env, self.out, self.lock, width)
+            child = Child(dict(spec), params_file, env, self.out, self.lock, width, params)
             self.children.append(child)
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             self.say(f"started {spec['name']} (pid {child.proc.pid}): {Path(spec['argv'][0]).name}"
@@ -287,6 +290,8 @@ class Bringup:
             while self.stop_reason is None:
                 for child in self.children:
                     if not child.alive():
+                        if child.name == BRIDGE:
+                            self._stop_robot(child)   # the bridge can no longer send its parting stop
                         self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
                                    "stopping the others")
                         break
@@ -298,6 +303,25 @@ class Bringup:
             executor.shutdown(0.5)
             node.destroy_node()
             rclpy.try_shutdown(context=context)
+
+    def _stop_robot(self, bridge: Child) -> None:
+        """Send the stop byte down the robot's serial line, as the bridge would have on its way out.
+
+        The stock firmware has no watchdog: a bridge killed mid-move leaves the last motion byte
+        in force. bringup knows the port and the byte map, so it sends the stop itself.
+        """
+        from gridnav_firebird.link import SerialLink, SerialLinkError
+        from gridnav_firebird.protocol import BRIDGE_FILE, ByteMap, ProtocolError
+
+        params = {**config.ros_parameters(BRIDGE_FILE, BRIDGE), **bridge.params}
+        try:
+            link = SerialLink(str(params["port"]), int(params["baud"]))
+            with link:
+                link.write(ByteMap.from_parameters(params).stop)
+        except (SerialLinkError, ProtocolError, KeyError, ValueError) as exc:
+            self.say(f"{BRIDGE} is gone and the stop could not be sent: {exc}")
+            return
+        self.say(f"{BRIDGE} is gone: sent the stop byte to {params['port']} in its place")
 
     def _on_episode(self, msg) -> None:
         try:

@@ -50,6 +50,7 @@ class Condition:
     records: list = field(default_factory=list)
     log: str = ""
     cut_short: bool = False           # training stopped by --max-minutes before its schedule was done
+    error: str = ""                   # why the condition could not finish (its graph failed)
 
 
 def schedule_for(budget: int, test_every: int, test_episodes: int) -> list:
@@ -121,13 +122,13 @@ class Referee:
         with self.cond:
             while len(self.episodes) == seen:
                 left = deadline - time.monotonic()
-                if left <= 0:
+                if left <= 0 or STOP.is_set():
                     return None, None
-                self.cond.wait(left)
+                self.cond.wait(min(left, 0.2))
             outcome = self.episodes[-1]
             deadline = time.monotonic() + see_end
-            while len(self.agent_episodes) == agent_seen and time.monotonic() < deadline:
-                self.cond.wait(max(0.0, deadline - time.monotonic()))
+            while len(self.agent_episodes) == agent_seen and time.monotonic() < deadline and not STOP.is_set():
+                self.cond.wait(min(max(0.0, deadline - time.monotonic()), 0.2))
             return outcome, (self.agent_episodes[-1] if len(self.agent_episodes) > agent_seen else None)
 
     def close(self):
@@ -170,6 +171,8 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
             if cond.agent["mode"] == "train":
                 referee.set_learning(phase == "train")
             for _ in range(n):
+                if STOP.is_set():
+                    return
                 if phase == "train" and time.monotonic() > deadline:
                     # Stop training, but still measure what was learned: the next test block runs.
                     cond.cut_short = True
@@ -179,6 +182,8 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                 if not proc.alive():
                     raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}")
                 rec, agent_view = referee.play(episode_timeout, see_end=10.0)
+                if STOP.is_set():
+                    return   # an episode cut off by Ctrl-C is not a result
                 outcome = rec["outcome"] if rec else "stuck"
                 trained += phase == "train"
                 cond.records.append({"phase": phase, "trained": trained, "outcome": outcome, "episode": rec,
@@ -196,13 +201,18 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
         cond.log = str(log_path)
 
 
-def _stop_children_and_exit(signum, frame):
-    """SIGTERM: stop every graph (SIGINT, as Ctrl-C would), then exit; orphaned nodes would run on."""
-    for proc in supervise.running():
-        proc.interrupt()
-    for proc in supervise.running():
-        proc.stop(30.0)
-    os._exit(128 + signum)
+STOP = threading.Event()   # Ctrl-C or SIGTERM: every condition stops after its current episode
+
+
+def _stop(signum, frame):
+    """Ctrl-C or SIGTERM: the conditions stop, their graphs are stopped, the report says so."""
+    if STOP.is_set():   # a second one: no more waiting
+        for proc in supervise.running():
+            proc.kill()
+        os._exit(128 + signum)
+    STOP.set()
+    print(f"transfer: {signal.Signals(signum).name}: stopping the graphs; the report keeps what finished "
+          "(Ctrl-C again to kill them)", file=sys.stderr, flush=True)
 
 
 def ensure_sim_policy(args) -> Path:
@@ -249,7 +259,8 @@ def main(argv=None) -> int:
                     help="ROS domain of the first condition, the next ones counting up (default: free ones of 91..101)")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
 
-    signal.signal(signal.SIGTERM, _stop_children_and_exit)
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
     policy = ensure_sim_policy(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -286,15 +297,25 @@ def main(argv=None) -> int:
         except supervise.SuperviseError as exc:
             sys.exit(f"error: {exc}")
         domains = [c.domain for c in claims]
-    threads = [threading.Thread(target=run_condition, args=(c, args, d, workdir, deadline, write_report))
-               for c, d in zip(chosen, domains)]
+    def run_safely(cond, domain):
+        try:
+            run_condition(cond, args, domain, workdir, deadline, write_report)
+        except (RuntimeError, TimeoutError, supervise.SuperviseError) as exc:
+            cond.error = str(exc)
+            print(f"[{cond.name}] error: {exc}", file=sys.stderr, flush=True)
+    threads = [threading.Thread(target=run_safely, args=(c, d)) for c, d in zip(chosen, domains)]
     for t in threads:
         t.start()
     for t in threads:
-        t.join()
+        while t.is_alive():
+            t.join(0.5)   # short joins, so the signal handler runs at once
     write_report(final=True)
     print(f"logs in {workdir}")
-    return 0
+    if STOP.is_set():
+        print(f"transfer: stopped before the end; {out / 'transfer.md'} holds the blocks that finished",
+              file=sys.stderr)
+        return 130
+    return 1 if any(c.error for c in chosen) else 0
 
 
 def blocks(cond: Condition) -> list[dict]:

@@ -15,22 +15,28 @@ ENCODINGS = ("bgr8", "rgb8")
 
 
 class ImageError(ValueError):
-    """An image message that cannot be read as an 8-bit colour picture."""
+    """An image message that cannot be read as an 8-bit colour picture; ``kind`` names the problem
+    in a word (encoding, empty, step, size, shape), so a node can count and throttle each apart."""
+
+    def __init__(self, message: str, kind: str = "image"):
+        super().__init__(message)
+        self.kind = kind
 
 
 def to_bgr(msg) -> np.ndarray:
     """A (height, width, 3) uint8 BGR view of an image message; raises :class:`ImageError`."""
     encoding = str(msg.encoding)
     if encoding not in ENCODINGS:
-        raise ImageError(f"unsupported image encoding {encoding!r}; expected one of {', '.join(ENCODINGS)}")
+        raise ImageError(f"unsupported image encoding {encoding[:40]!r}; expected one of {', '.join(ENCODINGS)}",
+                         "encoding")
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     if h == 0 or w == 0:
-        raise ImageError(f"empty image ({w}x{h})")
+        raise ImageError(f"empty image ({w}x{h})", "empty")
     if step < 3 * w:
-        raise ImageError(f"step {step} is shorter than a {w}-pixel {encoding} row ({3 * w} bytes)")
+        raise ImageError(f"step {step} is shorter than a {w}-pixel {encoding} row ({3 * w} bytes)", "step")
     size = len(msg.data)
     if size != h * step:
-        raise ImageError(f"image data has {size} bytes but height x step = {h} x {step} = {h * step}")
+        raise ImageError(f"image data has {size} bytes but height x step = {h} x {step} = {h * step}", "size")
     pixels = np.frombuffer(msg.data, dtype=np.uint8).reshape(h, step)[:, :3 * w].reshape(h, w, 3)
     return pixels[:, :, ::-1] if encoding == "rgb8" else pixels
 

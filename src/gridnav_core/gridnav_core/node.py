@@ -268,7 +268,10 @@ def log(node, text: str, error: bool = False) -> None:
             return
     except Exception:   # a logger of a context that is going away
         pass
-    print(f"[{'ERROR' if error else 'INFO'}] [{node.get_name()}]: {text}", file=sys.stderr, flush=True)
+    try:
+        print(f"[{'ERROR' if error else 'INFO'}] [{node.get_name()}]: {text}", file=sys.stderr, flush=True)
+    except OSError:   # nobody reads our output any more (the supervisor died with the pipe)
+        pass
 
 
 def run(*factories: Callable[..., Any], args=None) -> int:
@@ -325,6 +328,9 @@ def run(*factories: Callable[..., Any], args=None) -> int:
     except (ParameterError, config.ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2
+    except OSError as exc:   # the disk is full, a folder went read-only: a user's problem, one line
+        print(f"error: {exc}", file=sys.stderr)
+        status = 1
     finally:
         for node in reversed(nodes):
             close = getattr(node, "close", None)

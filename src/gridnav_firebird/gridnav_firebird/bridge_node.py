@@ -22,7 +22,7 @@ from rclpy.node import Node
 from std_msgs.msg import String, UInt32
 
 from gridnav_core import interfaces as ifc
-from gridnav_core.node import ParameterError, declare_parameters, log, run
+from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, run, throttled
 
 from . import motion, protocol
 from .link import SerialLink, SerialLinkError
@@ -53,7 +53,7 @@ DESCRIPTIONS = {
 }
 AIMS = ("heading", "cell_centre")
 
-IDLE, MOVING, DISCONNECTED = "idle", "moving", "disconnected"
+IDLE, MOVING, DISCONNECTED, ESTOP = "idle", "moving", "disconnected", "estop"
 
 
 class FirebirdBridge(Node):
@@ -88,11 +88,15 @@ class FirebirdBridge(Node):
         self.moves_done = 0
         self._status = None
         self._closed = False
+        self.estopped = False
+        self._refusals = LogThrottle(1.0)        # one line per kind of refused action per second
+        self._line_noise = LogThrottle(5.0)
 
         self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
         self.pub_status = self.create_publisher(String, ifc.FIREBIRD_STATUS.name, ifc.FIREBIRD_STATUS.pub_qos())
         self.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name, self._on_action, ifc.ACTION.sub_qos())
         self.create_subscription(Pose2D, ifc.ROBOT_POSE.name, self._on_pose, ifc.ROBOT_POSE.sub_qos())
+        self.create_service(ifc.ESTOP.srv_type, ifc.ESTOP.name, self._on_estop)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._motion_timer = self.create_timer(1.0, self._on_motion_timer, clock=steady, autostart=False)
@@ -114,20 +118,44 @@ class FirebirdBridge(Node):
         try:
             action = motion.check_action(msg.data)
         except protocol.ProtocolError as exc:
-            self.get_logger().error(f"refused: {exc}", throttle_duration_sec=1.0)
+            throttled(self, self._refusals, "range", f"refused: {exc}", error=True)
+            return
+        if self.estopped:
+            throttled(self, self._refusals, "estop", f"refused action {action}: emergency stop engaged "
+                      f"(release it with {ifc.ESTOP.name} false)", error=True)
             return
         if self._run is not None or self._pending is not None:
             left = (self._run.end_time - now) if self._run is not None else 0.0
-            self.get_logger().warning(f"refused action {action}: a move is in progress "
-                                      f"({max(left, 0.0):.2f} s left); wait for /move_done")
+            throttled(self, self._refusals, "busy", f"refused action {action}: a move is in progress "
+                      f"({max(left, 0.0):.2f} s left); wait for /move_done")
             return
         if not self.link.is_open:
-            self.get_logger().error(f"refused action {action}: not connected to {self.params.port}",
-                                    throttle_duration_sec=1.0)
+            throttled(self, self._refusals, "disconnected",
+                      f"refused action {action}: not connected to {self.params.port}", error=True)
             return
         self._pending = (action, now)
         self._last_activity = now
         self._schedule(0.0)
+
+    def _on_estop(self, request, response):
+        """The emergency stop acts at once, not from a timer: a stop byte now, every action refused until released."""
+        if request.data:
+            self.estopped = True
+            self._run = None
+            self._pending = None
+            self._motion_timer.cancel()
+            sent = self.link.is_open and self._write(self.byte_map.stop)
+            self._set_status(ESTOP)
+            response.message = ("emergency stop: stop sent; actions refused until released" if sent else
+                                f"emergency stop engaged; not connected to {self.params.port}, no stop could be sent")
+            self.get_logger().error(response.message)
+        else:
+            self.estopped = False
+            self._set_status(IDLE if self.link.is_open else DISCONNECTED)
+            response.message = "emergency stop released"
+            self.get_logger().info(response.message)
+        response.success = True
+        return response
 
     def _on_pose(self, msg: Pose2D) -> None:
         if math.isfinite(msg.theta) and math.isfinite(msg.x) and math.isfinite(msg.y):
@@ -189,11 +217,11 @@ class FirebirdBridge(Node):
             self._lost(exc)
             return
         if data:
-            unexpected = self.echo.received(data)
+            unexpected = b"".join(self.echo.received(data))
             if unexpected:
-                self.get_logger().warning(f"unexpected bytes from the robot on {self.params.port}: {unexpected!r} "
-                                          "(line noise, wrong baud rate, or another program on the port?)",
-                                          throttle_duration_sec=5.0)
+                throttled(self, self._line_noise, "unexpected",
+                          f"{len(unexpected)} unexpected bytes from the robot on {self.params.port}, first "
+                          f"{unexpected[:16]!r} (line noise, wrong baud rate, or another program on the port?)")
         if self.echo.overdue(now, ECHO_TIMEOUT):
             self.get_logger().warning(f"no echo from the firmware on {self.params.port} for {ECHO_TIMEOUT:g} s: "
                                       "is the robot on, running the serial firmware, at "
@@ -250,6 +278,8 @@ class FirebirdBridge(Node):
                                 f"{self.params.reconnect_period:g} s")
 
     def _set_status(self, status: str) -> None:
+        if self.estopped and status != ESTOP:
+            return   # the emergency stop's state stays shown until it is released
         if status != self._status:
             self._status = status
             self.pub_status.publish(String(data=status))

@@ -22,7 +22,8 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Image
 
 from gridnav_core import image, interfaces as ifc
-from gridnav_core.node import declare_parameters, require, run
+from gridnav_core.image import ImageError
+from gridnav_core.node import LogThrottle, declare_parameters, require, run, throttled
 
 from .extractor import GridExtractor
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, PerceptionConfig
@@ -38,7 +39,8 @@ class PerceptionNode(Node):
         p = declare_parameters(self, PARAMETERS_FILE, {**DESCRIPTIONS, **NODE_DESCRIPTIONS})
         require(math.isfinite(p.log_throttle_s) and p.log_throttle_s > 0, NODE_NAME,
                 f"log_throttle_s must be a positive number of seconds, got {p.log_throttle_s}")
-        self.throttle_s = p.log_throttle_s
+        self.throttle = LogThrottle(p.log_throttle_s)   # each kind of bad image on its own clock
+        self.rejected_by_kind: dict[str, int] = {}
         # The images OpenCV works on here are tiny: worker threads cost more than they save,
         # and on shared cores they made the slowest reads slower (p99 8.9 ms with 2, 5.3 with 1).
         cv2.setNumThreads(1)
@@ -67,15 +69,16 @@ class PerceptionNode(Node):
         try:
             detection = self.extractor.extract(image.to_bgr(msg))
         except ValueError as exc:  # ImageError (malformed message) or a frame that does not fit the calibration
+            kind = exc.kind if isinstance(exc, ImageError) else "calibration"
             self.rejected += 1
-            self.get_logger().error(f"rejected image on {self.image_topic}: {exc} ({self.rejected} rejected so far)",
-                                    throttle_duration_sec=self.throttle_s)
+            self.rejected_by_kind[kind] = self.rejected_by_kind.get(kind, 0) + 1
+            throttled(self, self.throttle, kind, f"rejected image on {self.image_topic}: {exc} "
+                      f"[{kind}: {self.rejected_by_kind[kind]}] ({self.rejected} rejected so far)", error=True)
             return
         if detection is None:
             self.not_found += 1
-            self.get_logger().warning(f"robot not found in the image; nothing published "
-                                      f"({self.not_found} of {self.frames} frames so far)",
-                                      throttle_duration_sec=self.throttle_s)
+            throttled(self, self.throttle, "not found", f"robot not found in the image; nothing published "
+                      f"({self.not_found} of {self.frames} frames so far)")
             return
         pose = detection.pose
         self.pub_pose.publish(Pose2D(x=pose.x, y=pose.y, theta=pose.heading))
