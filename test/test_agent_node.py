@@ -140,3 +140,82 @@ def test_infer_mode_without_a_policy_says_how_to_get_one(domain_id, tmp_path):
     res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={tmp_path}/none.pt"],
                          env=ros_env(domain_id), capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert res.returncode == 2 and "no checkpoint at" in res.stderr
+
+
+def test_pause_holds_the_robot_between_moves(domain_id, probe, policy_file):
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
+    robot = Robot(probe)
+    probe.wait_for_subscriber(robot.states)
+    robot.next_action((4, 5), [(2, 2)])
+    reply = probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=True))
+    assert reply.success and "paused" in reply.message
+    robot.finish_move()                                  # the move under way ends; no new one starts
+    for _ in range(20):                                  # pictures keep coming, as from a camera
+        robot.show((3, 5), [(2, 2)])
+        time.sleep(0.05)
+    released_at = time.monotonic()
+    assert probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=False)).message == "running"
+    robot.next_action((3, 5), [(2, 2)])
+    arrivals = [t for t, m in probe._messages["/action"]]
+    assert len(arrivals) == 2 and arrivals[1] >= released_at, "an action came while paused"
+    node.stop()
+
+
+def policy_for(tmp_path, rows, cols):
+    from gridnav_agent import checkpoint
+    from gridnav_agent.networks import MLPQNet
+    net = MLPQNet(3 * rows * cols, [4], 8)
+    path = tmp_path / f"policy_{rows}x{cols}.pt"
+    checkpoint.save(path, net.state_dict(), {"network": {"type": "mlp", "hidden": [4]}, "network_shape": "mlp",
+                                             "grid": {"rows": rows, "cols": cols, "n_features": 3 * rows * cols,
+                                                      "n_actions": 8}})
+    return path
+
+
+@pytest.mark.parametrize("mode", ["infer", "train"])
+def test_a_policy_of_another_arena_is_refused_at_start(domain_id, tmp_path, mode):
+    path = policy_for(tmp_path, 9, 10)
+    res = subprocess.run([executable("agent"), "--ros-args", "-p", f"mode:={mode}", "-p", f"policy:={path}",
+                          "-p", f"run_dir:={tmp_path / 'run'}"], env=ros_env(domain_id), capture_output=True,
+                         text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert "trained for a 9x10 arena and cannot serve this 8x10 one" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_checkpoint_without_metadata_is_refused_in_train_mode(domain_id, tmp_path):
+    import torch
+    path = policy_for(tmp_path, 8, 10)
+    payload = torch.load(path, weights_only=True)
+    payload["metadata"] = {}
+    torch.save(payload, path)
+    res = subprocess.run([executable("agent"), "--ros-args", "-p", "mode:=train", "-p", f"policy:={path}"],
+                         env=ros_env(domain_id), capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 2 and "metadata has no grid" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+@pytest.mark.parametrize("param,message", [
+    ("state_timeout:=-1.0", "state_timeout must be a positive number of seconds, got -1.0"),
+    ("move_timeout:=0.0", "move_timeout must be a positive number of seconds, got 0.0"),
+    ("state_delay:=-0.5", "state_delay must be a number of seconds >= 0"),
+    ("mode:=drive", "mode must be infer or train, got 'drive'"),
+])
+def test_bad_agent_parameters_are_named(domain_id, tmp_path, param, message, policy_file):
+    res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={policy_file}", "-p", param],
+                         env=ros_env(domain_id), capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+def test_a_state_of_another_arena_is_refused_per_message_and_the_node_goes_on(domain_id, probe, policy_file):
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
+    robot = Robot(probe)
+    probe.wait_for_subscriber(robot.states)
+    other = UInt8MultiArray()
+    other.layout.dim = [MultiArrayDimension(label="rows", size=9, stride=270),
+                        MultiArrayDimension(label="cols", size=10, stride=30),
+                        MultiArrayDimension(label="bits", size=3, stride=3)]
+    other.data = bytes(270)
+    robot.states.publish(other)
+    node.wait_for_output(r"must carry a state of rows 8 x cols 10 x bits 3 \(this arena\), got rows 9 x cols 10")
+    robot.next_action((4, 4), [(2, 2)])       # still acting on the states it can read
+    assert node.alive()
+    node.stop()

@@ -130,3 +130,14 @@ def test_colcon_builds_every_package_as_a_ros_user_would(tmp_path):
             assert (tmp_path / "install" / package / "share" / package / "config" / config_file).is_file()
         assert (tmp_path / "install" / package / "share" / "ament_index" / "resource_index" / "packages"
                 / package).is_file()
+
+
+def test_the_old_command_names_say_where_they_went():
+    ros2 = Path(sys.executable).parent / "ros2"
+    env = {"ROS2_LITE_NO_DEFER": "1", "PATH": str(Path(sys.executable).parent)}
+    for package, command, new in (("gridnav_sim", "bringup", "ros2 run gridnav_bringup bringup"),
+                                  ("gridnav_agent", "transfer", "ros2 run gridnav_bringup transfer")):
+        out = subprocess.run([str(ros2), "run", package, command], capture_output=True, text=True, timeout=60, env=env)
+        assert out.returncode == 2 and new in out.stderr, out.stderr
+    for command in ("bringup", "transfer"):   # the wrappers in bin/ are the roof's (the Makefile installs it last)
+        assert "gridnav_bringup" in (Path(sys.executable).parent / command).read_text()

@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 
 from gridnav_core import image as image_codec
-from gridnav_core.node import ParameterError, declare_parameters
+from gridnav_core.node import MAX_LINE, LogThrottle, ParameterError, check_command_line, declare_parameters
 from launch_harness import unique_domain_id
 
 FIXTURE = Path(__file__).parent / "fixtures" / "test_params.yaml"
@@ -90,3 +90,44 @@ def test_malformed_images_are_rejected_by_name(fields, error):
         setattr(msg, k, v)
     with pytest.raises(image_codec.ImageError, match=error):
         image_codec.to_bgr(msg)
+
+
+# ---------------------------------------------------------------------- log throttle
+def test_each_kind_of_problem_is_throttled_on_its_own_clock():
+    now = [0.0]
+    throttle = LogThrottle(1.0, clock=lambda: now[0])
+    assert throttle.line("a", "first a") == "first a"
+    assert throttle.line("b", "first b") == "first b"          # another kind is not held back by a
+    assert throttle.line("a", "again a") is None
+    now[0] = 0.5
+    assert throttle.line("a", "again a") is None and throttle.line("c", "first c") == "first c"
+    now[0] = 1.2
+    # The next line of a kind says how many were held back since its last one.
+    assert throttle.line("a", "later a") == "later a (2 more like it in the last 1 s)"
+    assert throttle.line("b", "later b") == "later b"
+
+
+def test_a_huge_log_line_is_capped():
+    line = LogThrottle(1.0).line("noise", "x" * 40000)
+    assert len(line) <= MAX_LINE and line.endswith("[40000 chars]")
+
+
+# ---------------------------------------------------------------------- the command line
+@pytest.mark.parametrize("args,error", [
+    (["--ros-args", "-p", "seed"], "'seed' is not NAME:=VALUE"),
+    (["--ros-args", "-p", "seed:=1:"], "is not a readable value"),
+    (["--ros-args", "-p", "policy:="], "gives policy no value"),
+    (["--ros-args", "-p", "port:="], "gives port no value"),
+    (["--ros-args", "-p"], "-p needs NAME:=VALUE"),
+    (["--ros-args", "-p", "episodes:=50", "-p", "episodes:=abc"], "parameter episodes is given twice"),
+    (["--ros-args", "--params-file", "/no/such/file.yaml"], "no such file"),
+])
+def test_a_malformed_command_line_is_named_before_rcl_reads_it(args, error):
+    with pytest.raises(ParameterError, match=error):
+        check_command_line(["node", *args])
+
+
+def test_a_well_formed_command_line_passes():
+    check_command_line(["node", "--ros-args", "-p", "seed:=1", "-p", "policy:=''", "-p", "corners:=[1.0, 2.0]",
+                        "-r", "__ns:=/robot1", "--log-level", "debug"])
+    check_command_line(["node", "-p", "seed"])   # before --ros-args: the node's own arguments

@@ -24,6 +24,7 @@ setup(
             "bringup = gridnav_bringup.bringup:main",
             "transfer = gridnav_bringup.transfer:main",
             "quickstart = gridnav_bringup.quickstart:main",
+            "drill = gridnav_bringup.drill:main",
         ],
     },
 )

@@ -69,9 +69,13 @@ def quickstart(args) -> int:
                                        "-p", f"preset:={PRESET}", "-p", f"scenario:={SCENARIO}",
                                        "-p", f"obstacles:={OBSTACLES}", "-p", f"episodes:={args.episodes}",
                                        "-p", f"run_dir:={RUN_DIR}"])
+        if status == 130:
+            print("quickstart: stopped during training; the trainer saved runs/quickstart/checkpoints/latest.pt",
+                  file=sys.stderr)
+            return status
         if status != 0:
-            print(f"quickstart: training stopped (trainer exit status {status}); run `make run` again to "
-                  "continue from its last checkpoint", file=sys.stderr)
+            print(f"quickstart: training failed (trainer exit status {status}); see its error above",
+                  file=sys.stderr)
             return status
     else:
         print(f"== reusing {policy} (trained with today's settings; --retrain to train again)", flush=True)

@@ -281,7 +281,8 @@ def run_to_end(argv: list[str], *, name: str | None = None, env: Mapping[str, st
     """Run one command in the foreground until it ends; Ctrl-C or SIGTERM here stops it cleanly.
 
     Its output goes straight to this terminal. The exit status is the command's, or 130 when it
-    was stopped by a signal to this process and did not exit 0.
+    was stopped by a signal to this process (it may have exited 0, having saved its work: the
+    caller must still not go on as if it had finished).
     """
     proc = Process(argv, name=name, env=env, cwd=cwd)
     asked_at: list[float] = []
@@ -299,4 +300,4 @@ def run_to_end(argv: list[str], *, name: str | None = None, env: Mapping[str, st
         for s, h in previous.items():
             signal.signal(s, h)
         proc.finish_output()
-    return 130 if asked_at and proc.returncode != 0 else proc.returncode
+    return 130 if asked_at else proc.returncode

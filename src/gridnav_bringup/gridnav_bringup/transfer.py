@@ -162,6 +162,7 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                               "--time-scale", str(args.time_scale), "--domain-id", str(domain)],
                              name=f"bringup-{cond.name}", env=env, cwd=workdir, log_path=log_path)
     referee = Referee(domain, cond.name)
+    print(f"[{cond.name}] graph started (ROS domain {domain}); its log: {log_path}", flush=True)
     episode_timeout = 120.0 / args.time_scale + 60.0
     trained = 0
     try:

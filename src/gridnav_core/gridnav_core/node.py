@@ -179,10 +179,16 @@ def _check_param(text: str, seen: dict[str, str]) -> None:
     if value == "":
         raise ParameterError(f"-p {text!r} gives {name} no value (for an empty string: -p \"{name}:=''\")")
     try:
-        yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
     except yaml.YAMLError:
-        raise ParameterError(f"-p {text!r}: {value!r} is not a readable value (quote a string: "
-                             f"-p \"{name}:='{value}'\")") from None
+        parsed = {}
+    scalar = (bool, int, float, str)
+    readable = (isinstance(parsed, scalar) or isinstance(parsed, list) and parsed
+                and any(all(isinstance(v, t) and (t is not int or not isinstance(v, bool)) for v in parsed)
+                        for t in scalar))
+    if not readable:
+        raise ParameterError(f"-p {text!r}: {value!r} is not a readable value: a number, true/false, a string, "
+                             f"or a list of one of those (quote a string: -p \"{name}:='{value}'\")")
     if name in seen:
         raise ParameterError(f"parameter {name} is given twice (-p {seen[name]} and -p {text}); give it once")
     seen[name] = text
@@ -216,7 +222,10 @@ class LogThrottle:
         held = self.suppressed.pop(kind, 0)
         if held:
             text = f"{text} ({held} more like it in the last {now - last:.0f} s)"
-        return text if len(text) <= MAX_LINE else text[:MAX_LINE - 15] + f"... [{len(text)} chars]"
+        if len(text) <= MAX_LINE:
+            return text
+        suffix = f"... [{len(text)} chars]"
+        return text[:MAX_LINE - len(suffix)] + suffix
 
 
 def throttled(node, throttle: LogThrottle, kind: str, text: str, error: bool = False) -> None:

@@ -117,6 +117,18 @@ class FirmwareEmulator:
             chunks.append(chunk)
         return b"".join(chunks)
 
+    def send(self, data: bytes) -> int:
+        """Bytes from the robot's side of the line (line noise, another firmware's chatter); how many went out."""
+        if self._master is None:
+            raise ValueError("FirmwareEmulator is closed")
+        sent = 0
+        while sent < len(data):
+            try:
+                sent += os.write(self._master, data[sent:])
+            except BlockingIOError:
+                break   # the bridge is not reading fast enough: the rest is lost, as on a real line
+        return sent
+
     def _write(self, data: bytes) -> None:
         try:
             sent = os.write(self._master, data)
@@ -141,4 +153,64 @@ class FirmwareEmulator:
         self.close()
 
     def __del__(self):
+        self.close()
+
+
+class RecordingFirmware:
+    """A firmware emulator read by a thread of its own, which keeps every command with its time.
+
+    For tools and tests that stand in for the robot and must know what reached it, and when:
+    :meth:`snapshot` is ``[(monotonic time, command), ...]``; :meth:`wait_for` waits on it with a deadline.
+    """
+
+    def __init__(self, byte_map: ByteMap | None = None, period: float = 0.002):
+        import threading
+
+        self.emulator = FirmwareEmulator(byte_map)
+        self.device_path = self.emulator.device_path
+        self._commands: list[tuple[float, str]] = []
+        self._changed = threading.Condition()
+        self._period = period
+        self._running = True
+        self._thread = threading.Thread(target=self._read, name="firmware", daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while self._running:
+            try:
+                got = self.emulator.poll()
+            except (OSError, ValueError):
+                return
+            if got:
+                with self._changed:
+                    self._commands.extend(got)
+                    self._changed.notify_all()
+            time.sleep(self._period)
+
+    def snapshot(self) -> list[tuple[float, str]]:
+        with self._changed:
+            return list(self._commands)
+
+    def wait_for(self, predicate: Callable[[list], object], timeout: float):
+        """The first truthy ``predicate(log)`` within ``timeout`` seconds, else None."""
+        deadline = time.monotonic() + timeout
+        with self._changed:
+            while True:
+                found = predicate(self._commands)
+                if found:
+                    return found
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._changed.wait(left)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(1.0)
+        self.emulator.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
         self.close()
