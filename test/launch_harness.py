@@ -181,6 +181,14 @@ class Probe:
         self.node.create_subscription(msg_type, topic, store, qos)
         return queue
 
+    def unsubscribe(self, topic: str) -> None:
+        """Stop receiving ``topic`` (what was recorded stays). A probe that keeps taking 1 MB camera
+        frames it no longer reads fills its socket buffers, and small messages then wait for DDS's
+        retransmission (seconds)."""
+        for sub in list(self.node.subscriptions):
+            if sub.topic_name == topic:
+                self.node.destroy_subscription(sub)
+
     def messages(self, topic: str) -> list:
         with self._lock:
             return [m for _, m in self._messages[topic]]

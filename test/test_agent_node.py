@@ -54,9 +54,10 @@ class Robot:
         self.states.publish(grid_msg(agent, obstacles))
 
     def finish_move(self):
+        # The agent takes no state until this count has reached it and state_delay has passed; the
+        # helpers below keep showing states, as a camera does, until it acts.
         self.count += 1
         self.done.publish(UInt32(data=self.count))
-        time.sleep(0.15)  # the count reaches the agent, and its settle time passes, before the next state
 
     def show_until_episode(self, agent, obstacles=(), timeout=10.0):
         """Keep showing a final picture, as a camera does, until the agent reports the episode."""
@@ -102,10 +103,10 @@ def test_infer_mode_acts_once_per_move_like_the_policy(domain_id, probe, policy_
     robot.finish_move()
     episode = robot.show_until_episode((0, 5), [(3, 3), (6, 2)])   # the goal line: over, no action
     assert episode["outcome"] == "success" and episode["steps"] == 2
-    time.sleep(0.3)
-    assert len(robot.actions()) == 2
     robot.states.publish(UInt8MultiArray(data=bytes(10)))   # malformed: refused, node goes on
     robot.next_action((6, 1), [(3, 3)])
+    # In order on one topic: had the agent acted on the final picture, that action would be here too.
+    assert len(robot.actions()) == 3
     node.wait_for_output("must carry 240 bits")
     node.stop()
 

@@ -110,8 +110,9 @@ def ros_setup(probe):
 
 
 def send_pose(probe, pose_pub, theta):
+    # Sent before the action by the same participant, it is received first; and should both wait
+    # in the bridge's queues, the executor serves them both before the timer that plans the move.
     pose_pub.publish(Pose2D(x=4.5, y=6.5, theta=theta))
-    time.sleep(0.1)    # let it land before the action (the two topics are not ordered)
 
 
 def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
@@ -135,6 +136,8 @@ def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
         assert done_at >= move[-1][0] - 0.02          # counted once the stop is out
 
         # The pose is now stale: dead reckoning (east) gives three steps clockwise to south-west.
+        # (Stale means older than pose_timeout, 0.5 s, since it arrived, which was before the last
+        # move began: waiting that long is the behaviour under test, not a guess.)
         time.sleep(0.6)
         t0 = time.monotonic()
         action.publish(UInt8(data=SW))
@@ -146,30 +149,31 @@ def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
         send_pose(probe, pose, math.radians(200))
         t0 = time.monotonic()
         action.publish(UInt8(data=N))
-        time.sleep(0.2)
-        action.publish(UInt8(data=S))                  # mid-move: refused
+        action.publish(UInt8(data=S))                  # behind N: N's move is under way, S is refused
         assert_move(robot.wait_move(t0), [("right", 160 / 45 * TURN), ("stop", SETTLE), ("forward", DRIVE),
                                           ("stop", None)], bridge, 3)
         probe.wait_for("/move_done", lambda m: m.data == 3, since=t0)
-        bridge.wait_for_output(r"refused action 4: a move is in progress")
-        time.sleep(0.4)
-        assert [c for _, c in robot.log(t0)] == ["right", "stop", "forward", "stop"]  # S never ran
+        bridge.wait_for_output(r"refused action 4: a move is in progress")   # refused: never played
+        assert [c for _, c in robot.log(t0)] == ["right", "stop", "forward", "stop"]
 
-        # Out of range (UInt8 carries 8..255): refused by name, nothing sent.
+        # Out of range (UInt8 carries 8..255): refused by name, nothing sent. A good action behind
+        # them (actions are read in order) shows they were read: only its move reaches the robot.
         t0 = time.monotonic()
         action.publish(UInt8(data=200))
-        bridge.wait_for_output(r"refused: action 200 out of range: headings are 0\.\.7")
+        bridge.wait_for_output(r"refused: action 200 out of range: headings are 0\.\.7 \(N, NE, E, SE, S, SW, W, NW\)")
         action.publish(UInt8(data=8))
-        time.sleep(0.4)
-        assert robot.log(t0) == []
-        assert [m.data for m in probe.messages("/move_done")][-1] == 3
+        action.publish(UInt8(data=N))
+        probe.wait_for("/move_done", lambda m: m.data == 4, since=t0)
+        assert [c for _, c in robot.wait_move(t0)] == ["forward", "stop"]   # the first thing since t0
 
         # A late subscriber learns the count (transient local, depth 1): a new subscription
-        # (the probe gives it a fresh queue) gets just the last value, though it came long ago.
+        # (the probe gives it a fresh queue) gets just the last value, though it came long ago;
+        # the next move's count then follows it, and nothing older came in between.
         probe.subscribe(ifc.MOVE_DONE)
-        assert [m.data for m in probe.wait_for_count("/move_done", 1, timeout=5)] == [3]
-        time.sleep(0.2)
-        assert [m.data for m in probe.messages("/move_done")] == [3]
+        assert [m.data for m in probe.wait_for_count("/move_done", 1, timeout=5)] == [4]
+        action.publish(UInt8(data=N))
+        probe.wait_for("/move_done", lambda m: m.data == 5)
+        assert [m.data for m in probe.messages("/move_done")] == [4, 5]
 
         # Ctrl-C: a stop byte on the way out, exit 0.
         t0 = time.monotonic()
@@ -234,10 +238,12 @@ def test_missing_port_is_retried_and_a_dropped_port_reconnected(probe, domain_id
         probe.wait_for("/firebird/status", lambda m: m.data == "disconnected")
         action.publish(UInt8(data=N))
         bridge.wait_for_output(rf"refused action 0: not connected to {port}")
-        before = bridge.output().count(f"cannot open serial port {port}")
-        time.sleep(1.2)
-        errors = bridge.output().count(f"cannot open serial port {port}") - before
-        assert 2 <= errors <= 6, errors    # once per 0.3 s attempt (4 in 1.2 s), not a flood
+        # One line per attempt, and attempts reconnect_period (0.3 s) apart: not a flood. The lines'
+        # own time stamps say when each attempt was made.
+        attempts = rf"\[ERROR\] \[([\d.]+)\] \[firebird_bridge\]: cannot open serial port {re.escape(str(port))}"
+        bridge.wait_for_output(rf"(?s)({attempts}.*){{4}}", timeout=20)
+        stamps = [float(t) for t in re.findall(attempts, bridge.output())][1:]   # the first is at start-up
+        assert all(b - a >= 0.3 - 0.01 for a, b in zip(stamps, stamps[1:])), stamps
         assert bridge.alive()
 
         first = Robot()

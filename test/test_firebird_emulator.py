@@ -83,8 +83,10 @@ def test_timestamps_are_the_poll_time_or_the_clock():
             port.write(b"4")
             assert poll_until(emulator, 1) == [(42.0, "left")]
             port.write(b"6")
-            time.sleep(0.05)
-            assert emulator.poll(now=7.5) == [(7.5, "right")]
+            got, deadline = [], time.monotonic() + 2
+            while not got and time.monotonic() < deadline:
+                got = emulator.poll(now=7.5)      # the stamp given wins over the clock
+            assert got == [(7.5, "right")]
 
 
 def test_echo_can_be_switched_off():

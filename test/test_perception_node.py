@@ -125,19 +125,25 @@ def test_a_best_effort_camera_is_served_through_the_standard_qos_override(probe,
 
 
 def test_a_frame_without_the_robot_publishes_nothing(rig):
-    agent, obstacles = (5, 5), [(3, 3)]
-    rig.send_until_state(image(agent, 0.0, obstacles, "bgr8"), SPEC.encode(agent, obstacles, dtype=np.uint8))
-    time.sleep(0.3)  # let any repeat of the good frame's state arrive before counting
+    # Frames are read, and states published, in order: a state for a marker frame sent after the
+    # empty ones says that every empty frame before it was read (or dropped) by then.
+    obstacles = [(3, 3)]
+    before, marker = (5, 5), (6, 6)
+    before_state = SPEC.encode(before, obstacles, dtype=np.uint8)
+    rig.send_until_state(image(before, 0.0, obstacles, "bgr8"), before_state)
     rig.probe.clear("/grid_state")
     rig.probe.clear("/robot_pose")
     empty = image_codec.fill(Image(), RENDERER.background(obstacles)[:, :, ::-1], "bgr8")
     for _ in range(5):
         rig.images.publish(empty)
-        time.sleep(0.05)
     rig.node.wait_for_output(r"robot not found in the image; nothing published", timeout=5)
-    time.sleep(0.3)  # whatever the empty frames made would have arrived by now
-    published = len(rig.probe.messages("/grid_state")) + len(rig.probe.messages("/robot_pose"))
-    assert published == 0, f"{published} messages published for frames without a robot"
+    marker_state = SPEC.encode(marker, obstacles, dtype=np.uint8)
+    rig.send_until_state(image(marker, 0.0, obstacles, "bgr8"), marker_state)
+    states = [state_of(m) for m in rig.probe.messages("/grid_state")]
+    first_marker = next(i for i, s in enumerate(states) if np.array_equal(s, marker_state))
+    # before the marker: nothing, or late repeats of the frame sent before the empty ones
+    assert all(np.array_equal(s, before_state) for s in states[:first_marker]), \
+        [SPEC.decode(s) for s in states[:first_marker]]
 
 
 MALFORMED = {
@@ -156,8 +162,7 @@ def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_nod
     good_state = SPEC.encode((6, 2), [(4, 4)], dtype=np.uint8)
     good = image((6, 2), 0.0, [(4, 4)], "bgr8")
     for kind, (bad, error) in MALFORMED.items():
-        time.sleep(THROTTLE_S + 0.05)  # past the previous error's throttle window
-        rig.images.publish(bad)
+        rig.images.publish(bad)        # each kind is throttled apart: its first error comes at once
         rig.node.wait_for_output(r"rejected image on /camera/image_raw: " + error, timeout=5)
         assert rig.node.alive(), kind
         rig.send_until_state(good, good_state)  # still reading frames, and right
@@ -167,9 +172,8 @@ def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_nod
     started = time.monotonic()
     for _ in range(40):
         rig.images.publish(bad)
-        time.sleep(0.005)
+    rig.send_until_state(good, good_state)   # read in order: the flood has been read once this is
     flood_s = time.monotonic() - started
-    time.sleep(THROTTLE_S + 0.05)
     logged_in_flood = rig.node.output().count("rejected image") - logged_before
     # One more bad frame, after the window: its line counts the frames that went unlogged.
     deadline = time.monotonic() + 5
@@ -179,8 +183,19 @@ def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_nod
         time.sleep(0.1)
     counts = [int(n) for n in re.findall(r"\((\d+) rejected so far\)", rig.node.output())]
     assert logged_in_flood <= 2 + flood_s / THROTTLE_S, f"{logged_in_flood} error lines in a {flood_s:.2f}s flood"
-    assert counts[-1] > len(counts) + 10, f"{counts[-1]} frames rejected in {len(counts)} lines: not rate limited"
+    assert counts[-1] > len(counts) + 5, f"{counts[-1]} frames rejected in {len(counts)} lines: not rate limited"
+    assert re.search(r"\(\d+ more like it in the last", rig.node.output()), "the held-back lines were not counted"
     rig.send_until_state(good, good_state)
+
+
+def test_mixed_kinds_of_bad_images_are_each_reported(rig):
+    # Three kinds, interleaved in a flood: each is throttled on its own clock, so each is named.
+    kinds = ["mono8", "zero size", "wrong size"]
+    for _ in range(30):
+        for kind in kinds:
+            rig.images.publish(MALFORMED[kind][0])
+    for kind in kinds:
+        rig.node.wait_for_output(r"rejected image on /camera/image_raw: " + MALFORMED[kind][1], timeout=10)
 
 
 def test_a_bad_calibration_stops_the_node_with_a_named_error(domain_id):

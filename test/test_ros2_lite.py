@@ -11,6 +11,7 @@ import os
 import re
 import subprocess
 import textwrap
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -216,17 +217,27 @@ def message(out):
     return out.split("\n---\n")[0].splitlines()
 
 
+def until_listed(domain_id, args, wanted, timeout=60.0):
+    """Run a one-shot listing until it shows ``wanted`` (discovery on a loaded machine can take
+    longer than one listing's spin time); its lines."""
+    deadline = time.monotonic() + timeout
+    while True:
+        lines = finish(start(domain_id, *args)).splitlines()
+        if wanted <= set(lines) or time.monotonic() > deadline:
+            return lines
+
+
 @pytest.mark.ros
 def test_topic_list_and_types(domain_id, probe):
     publish_at_20hz(probe)
-    plain, typed = start(domain_id, "topic", "list"), start(domain_id, "topic", "list", "-t")
-    names = finish(plain).splitlines()
-    assert {"/chatter", "/bytes", "/robot/pose", "/camera/image_raw"} <= set(names), names
+    wanted = {"/chatter", "/bytes", "/robot/pose", "/camera/image_raw"}
+    names = until_listed(domain_id, ("topic", "list"), wanted)
+    assert wanted <= set(names), names
     assert names == sorted(names)
-    typed = finish(typed).splitlines()
-    for line in ("/chatter [std_msgs/msg/String]", "/bytes [std_msgs/msg/UInt8MultiArray]",
-                 "/robot/pose [geometry_msgs/msg/Pose2D]", "/camera/image_raw [sensor_msgs/msg/Image]"):
-        assert line in typed, typed
+    lines = {"/chatter [std_msgs/msg/String]", "/bytes [std_msgs/msg/UInt8MultiArray]",
+             "/robot/pose [geometry_msgs/msg/Pose2D]", "/camera/image_raw [sensor_msgs/msg/Image]"}
+    typed = until_listed(domain_id, ("topic", "list", "-t"), lines)
+    assert lines <= set(typed), typed
 
 
 @pytest.mark.ros
@@ -288,11 +299,13 @@ def test_hz_reports_the_rate_until_ctrl_c(domain_id, probe):
 
 @pytest.mark.ros
 def test_node_list_shows_the_probe(domain_id, probe):
-    nodes, count = start(domain_id, "node", "list"), start(domain_id, "node", "list", "--count-nodes")
-    names = finish(nodes).splitlines()
+    names = until_listed(domain_id, ("node", "list"), {"/probe"})
     assert "/probe" in names, names
     assert not any(name.startswith("/_") for name in names), "its own node is hidden"
-    assert int(finish(count)) == len(names) >= 1
+    deadline = time.monotonic() + 60
+    while (count := int(finish(start(domain_id, "node", "list", "--count-nodes")))) < len(names):
+        assert time.monotonic() < deadline, count
+    assert count == len(names) >= 1
 
 
 # -- ros2 run and the errors -------------------------------------------------------

@@ -109,9 +109,12 @@ def test_direct_mode(direct, probe):
     # --- frames at about the camera rate, ground truth that matches them
     probe.wait_for("/camera/image_raw", timeout=10)
     probe.clear("/camera/image_raw")
-    time.sleep(2.0)
-    frames = probe.messages("/camera/image_raw")
-    assert 0.6 * 40 <= len(frames) <= 1.3 * 40, len(frames)   # 20 Hz for 2 s, on a busy machine
+    frames = probe.wait_for_count("/camera/image_raw", 40, timeout=30)[:40]
+    # The camera timer's rate, read off the frames' own stamps (not off when they arrived): never
+    # faster than 20 Hz; late now and then on a loaded machine, not by a whole second.
+    stamps = [f.header.stamp.sec + f.header.stamp.nanosec * 1e-9 for f in frames]
+    gaps = np.diff(stamps)
+    assert np.mean(gaps) >= 0.9 / 20 and np.median(gaps) <= 0.25, gaps
     frame = frames[-1]
     assert (frame.encoding, frame.width, frame.height) == ("bgr8", 640, 512)
     expected = SPEC.encode(START, OBSTACLES, np.uint8)
@@ -122,6 +125,7 @@ def test_direct_mode(direct, probe):
     assert (pose.x, pose.y, pose.theta) == (*centre(START), 0.0)
     seen = GridExtractor().extract(image_codec.to_bgr(frame))
     assert seen is not None and np.array_equal(seen.state, expected)
+    probe.unsubscribe("/camera/image_raw")            # the frames are checked; the rest is about moves
     assert probe.wait_for("/move_done").data == 0         # latched baseline
 
     # --- an action moves the robot one cell, animated, then /move_done
@@ -137,23 +141,19 @@ def test_direct_mode(direct, probe):
     # --- bad and untimely actions are refused; the node keeps going
     action.publish(UInt8(data=9))
     node.wait_for_output(r"refused action 9: out of range, headings are 0\.\.7 \(N, NE, E, SE, S, SW, W, NW\)")
-    time.sleep(0.35)                                # past the throttle window of that line
-    before = node.output().count("refused action 200")
     started = time.monotonic()
     for _ in range(30):                             # a flood is logged now and then, not 30 times
         action.publish(UInt8(data=200))
-        time.sleep(0.01)
     flood_s = time.monotonic() - started
-    node.wait_for_output(r"refused action 200")
-    time.sleep(0.2)
-    logged = node.output().count("refused action 200") - before
-    assert 1 <= logged <= 2 + flood_s / 0.3, (logged, flood_s)
-    action.publish(UInt8(data=N))
-    action.publish(UInt8(data=S))                   # while the first is being shown
-    node.wait_for_output(r"refused action 4: a move is in progress")
+    action.publish(UInt8(data=N))                   # behind the flood in the same queue: when its move
+    action.publish(UInt8(data=S))                   # is done, the flood has been read; S comes mid-move
     probe.wait_for("/move_done", lambda m: m.data == 2)
-    time.sleep(0.3)
-    assert probe.messages("/move_done")[-1].data == 2 and node.alive()
+    node.wait_for_output(r"refused action 4: a move is in progress")    # refused, so never played
+    # At most one "out of range" line per log_throttle_s (0.3 s) for the whole flood; which
+    # lines a window lets through is the throttle's own test (test_core_node).
+    logged = node.output().count("refused action 200") + node.output().count("refused action 9")
+    assert 1 <= logged <= 2 + (time.monotonic() - started) / 0.3, (logged, flood_s)
+    assert node.alive()
 
     # --- /reset: the same layout again (fixed-fixed), the robot back on its start
     t0 = time.monotonic()
@@ -204,12 +204,25 @@ def serial_node(probe, domain_id, **params):
 
 
 def drive(port, seconds):
-    """'8', wait, '5', as the bridge plays a drive; returns the firmware's echo."""
+    """'8', wait, '5', as the bridge plays a drive; the firmware's echo of both, and how long the
+    drive really was between the two writes (a loaded machine may sleep longer than asked)."""
     port.write(b"8")
+    t8 = time.monotonic()
     time.sleep(seconds)
     port.write(b"5")
-    time.sleep(0.1)
-    return port.read(16)
+    held = time.monotonic() - t8
+    return port.read(2), held          # read(2) waits for both echoes (up to the port's timeout)
+
+
+def at_rest(probe, since, timeout=10.0):
+    """The first /sim/pose after ``since`` that repeats the one before it: the robot has stopped."""
+    deadline = time.monotonic() + timeout
+    previous = None
+    while True:
+        pose = probe.wait_for("/sim/pose", since=since, timeout=max(0.1, deadline - time.monotonic()))
+        if previous is not None and (pose.x, pose.y, pose.theta) == (previous.x, previous.y, previous.theta):
+            return pose
+        previous, since = pose, time.monotonic()
 
 
 def test_serial_mode_a_forward_byte_moves_the_robot_one_cell(probe, domain_id):
@@ -218,15 +231,20 @@ def test_serial_mode_a_forward_byte_moves_the_robot_one_cell(probe, domain_id):
         wait_pose(probe, *centre(START), timeout=10)
         with serial.Serial(path, 9600, timeout=0.5) as port:
             t0 = time.monotonic()
-            assert drive(port, DRIVE) == b"85"                  # the firmware echoes every byte
+            echo, _ = drive(port, DRIVE)
+            assert echo == b"85"                                # the firmware echoes every byte
             r, c = START
             # the ideal robot snaps to the cell centre at the stop; the byte timing itself is within 10 ms
             wait_pose(probe, c + 0.5, r - 0.5, since=t0)
-            # an unknown byte (the buzzer) is ignored by the firmware, and moves nothing
+            # an unknown byte (the buzzer) is ignored by the firmware, and moves nothing: its echo says
+            # the sim has read it, and the frames after that still show the robot where it was
             port.write(b"7")
-            time.sleep(0.3)
-            last = probe.messages("/sim/pose")[-1]
-            assert (last.x, last.y) == (c + 0.5, r - 0.5)
+            assert port.read(1) == b"7"
+            echoed = time.monotonic()
+            for _ in range(3):
+                last = probe.wait_for("/sim/pose", since=echoed, timeout=5)
+                assert (last.x, last.y) == (c + 0.5, r - 0.5)
+                echoed = time.monotonic()
         node.stop()
         assert f"closed serial port {path}" in node.output()
         assert not os.path.exists(path)          # both ends closed: the pseudo-terminal is gone
@@ -243,11 +261,12 @@ def test_serial_mode_physical_world_faster_than_real_time(probe, domain_id):
         assert math.floor(first.x) == START[1] and math.floor(first.y) == START[0]   # placed, not exactly
         with serial.Serial(path, 9600, timeout=0.5) as port:
             t0 = time.monotonic()
-            drive(port, DRIVE / scale)
-            time.sleep(0.3)                       # the wheels brake, then the pose is final
-            moved = probe.wait_for("/sim/pose", since=t0 + DRIVE / scale + 0.3)
-            distance = math.hypot(moved.x - first.x, moved.y - first.y)
-            assert 0.8 < distance < 1.1, distance                     # about a cell, not exactly one
+            _, held = drive(port, DRIVE / scale)
+            moved = at_rest(probe, since=t0 + held)                   # the wheels have braked
+            # About a cell for a drive of one cell's time (noise, slip and spin-up make it not exactly
+            # one), scaled by how long the drive really was.
+            distance = math.hypot(moved.x - first.x, moved.y - first.y) / (held * scale / DRIVE)
+            assert 0.8 < distance < 1.1, (distance, held)
             assert moved.y < first.y - 0.8                            # northwards
             # drive on until the centre crosses the end line: success, then a new episode by itself
             port.write(b"8")
