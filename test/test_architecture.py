@@ -67,7 +67,8 @@ def test_topic_names_and_qos_profiles_live_in_the_interfaces_module():
     own = SRC / "gridnav_core" / "gridnav_core" / "interfaces.py"
     literal_topic = re.compile(r"create_(publisher|subscription|service|client)\(\s*[\w.]+\s*,\s*[\"']")
     for path in sources("src", "bench", "test"):
-        if path == own or path.name == "test_ros2_lite.py" or path.name == "test_architecture.py":
+        # test_ros2_lite uses topics of its own; test_security plays a stranger with stock rclpy.
+        if path == own or path.name in ("test_ros2_lite.py", "test_architecture.py", "test_security.py"):
             continue
         text = path.read_text()
         assert "QoSProfile(" not in text, f"{path.relative_to(REPO)} builds a QoS profile; take it from interfaces"

@@ -171,9 +171,11 @@ def test_moves_are_played_as_timed_bytes(robot, probe, domain_id):
         # the next move's count then follows it, and nothing older came in between.
         probe.subscribe(ifc.MOVE_DONE)
         assert [m.data for m in probe.wait_for_count("/move_done", 1, timeout=5)] == [4]
+        t5 = time.monotonic()
         action.publish(UInt8(data=N))
         probe.wait_for("/move_done", lambda m: m.data == 5)
         assert [m.data for m in probe.messages("/move_done")] == [4, 5]
+        robot.wait_move(t5)          # its last stop has reached the robot before the shutdown's
 
         # Ctrl-C: a stop byte on the way out, exit 0.
         t0 = time.monotonic()

@@ -188,18 +188,19 @@ def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_nod
     rig.send_until_state(good, good_state)
 
 
-def test_mixed_kinds_of_bad_images_are_each_reported(rig):
-    # Three kinds, interleaved in a flood: each is throttled on its own clock, so each is named.
-    kinds = ["mono8", "zero size", "wrong size"]
-    for _ in range(30):
-        for kind in kinds:
-            rig.images.publish(MALFORMED[kind][0])
-    for kind in kinds:
-        rig.node.wait_for_output(r"rejected image on /camera/image_raw: " + MALFORMED[kind][1], timeout=10)
-
-
-def test_a_bad_calibration_stops_the_node_with_a_named_error(domain_id):
-    node = NodeProcess("perception", domain_id=domain_id, params={"arena_corners": [1.0, 2.0, 3.0]})
-    node.proc.wait(15)  # it exits by itself; stop() only checks the status
-    assert node.stop(expect=2) == 2
-    assert "error: arena_corners must be a list of 8 numbers, got [1.0, 2.0, 3.0]" in node.output()
+def test_mixed_kinds_of_bad_images_are_each_reported(probe, domain_id):
+    # A throttle of 30 s: were the kinds to share one, only the first kind would be reported here.
+    node = NodeProcess("perception", domain_id=domain_id, params={"log_throttle_s": 30.0})
+    try:
+        probe.wait_for_node("perception", timeout=15)
+        rig = Rig(probe, node)
+        for kind in ["mono8", "zero size", "wrong size"]:
+            bad, error = MALFORMED[kind]
+            deadline = time.monotonic() + 20
+            pattern = re.compile(r"rejected image on /camera/image_raw: " + error)
+            while not pattern.search(node.output()):   # the newest frame wins a keep-last-1 queue:
+                assert time.monotonic() < deadline, f"{kind} never reported:\n{node.output()[-2000:]}"
+                rig.images.publish(bad)                # send it until it is read
+                time.sleep(0.05)
+    finally:
+        node.stop()

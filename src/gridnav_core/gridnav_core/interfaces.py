@@ -145,6 +145,26 @@ SIM_POSE = Topic("sim/pose", "geometry_msgs/msg/Pose2D", GROUND_TRUTH, "sim", "t
 SIM_GRID_STATE = Topic("sim/grid_state", "std_msgs/msg/UInt8MultiArray", GROUND_TRUTH, "sim", "tests",
                        "ground truth: the grid state of each frame, laid out as /grid_state")
 
+# ------------------------------------------------------------------ watching and keeping
+CAMERA_INFO = Topic("camera/camera_info", "sensor_msgs/msg/CameraInfo", IMAGE, "camera", "people, tools",
+                    "the camera's frame size (and calibration, when known), with each frame")
+Q_VALUES = Topic("agent/q_values", "std_msgs/msg/Float32MultiArray", EVENTS, "agent", "live view, people",
+                 "the Q-values of the 8 headings for the state the agent acted on (dim label: headings)")
+DEBUG_IMAGE = Topic("perception/debug_image", "sensor_msgs/msg/Image", IMAGE, "perception (when read)", "people",
+                    "the frame warped top-down with the grid, the obstacle cells read and the pose found")
+DIAGNOSTICS = Topic("diagnostics", "diagnostic_msgs/msg/DiagnosticArray", GROUND_TRUTH, "every node", "people, tools",
+                    "each node's health: a DiagnosticStatus with its key values, about once a second")
+OCCUPANCY = Topic("viz/occupancy", "nav_msgs/msg/OccupancyGrid", latched(), "viz", "RViz, Foxglove",
+                  "the obstacle cells as an occupancy grid in frame 'arena' (0.25 m cells)")
+PATH = Topic("viz/path", "nav_msgs/msg/Path", latched(), "viz", "RViz, Foxglove",
+             "the episode's path so far (cell centres, frame 'arena')")
+MARKERS = Topic("viz/markers", "visualization_msgs/msg/MarkerArray", latched(), "viz", "RViz, Foxglove",
+                "the goal line, the robot and the heading it is about to take (frame 'arena')")
+TRANSITION = Topic("agent/transition", "std_msgs/msg/UInt8MultiArray", EVENTS, "agent", "recorders, the fleet learner",
+                   "one real transition (state, action, reward, next state, done), gridnav_core.transitions' bytes")
+WEIGHTS = Topic("learner/weights", "std_msgs/msg/UInt8MultiArray", latched(), "fleet learner", "agents",
+                "the newest policy weights, a gridnav checkpoint's bytes, with their version")
+
 RESET = Service("reset", "std_srvs/srv/Trigger", "sim", "start the next episode now; the reply's message is its "
                 "layout as JSON")
 SET_LEARNING = Service("agent/set_learning", "std_srvs/srv/SetBool", "agent (train mode)",
@@ -155,7 +175,8 @@ ESTOP = Service("firebird/estop", "std_srvs/srv/SetBool", "firebird_bridge",
                 "true: stop the robot now and refuse every action until false; state on firebird/status")
 
 TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STATUS, AGENT_EPISODE, TRAINER_PROGRESS,
-          SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE)
+          SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE, CAMERA_INFO, Q_VALUES, DEBUG_IMAGE, DIAGNOSTICS,
+          OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS)
 SERVICES = (RESET, SET_LEARNING, AGENT_PAUSE, ESTOP)
 
 
