@@ -220,3 +220,26 @@ def test_a_state_of_another_arena_is_refused_per_message_and_the_node_goes_on(do
     robot.next_action((4, 4), [(2, 2)])       # still acting on the states it can read
     assert node.alive()
     node.stop()
+
+
+def test_every_move_goes_out_as_a_transition_record_with_its_q_values(domain_id, probe, policy_file):
+    from gridnav_core import transitions
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
+    robot = Robot(probe)
+    probe.subscribe(ifc.Q_VALUES)
+    probe.subscribe(ifc.TRANSITION)
+    probe.wait_for_subscriber(robot.states)
+    a = robot.next_action((1, 5), [(3, 3)])
+    q = probe.wait_for("/agent/q_values")
+    assert [d.label for d in q.layout.dim] == ["headings"] and len(q.data) == 8
+    policy = load_policy(policy_file)
+    expected = policy.q_values(SPEC.encode((1, 5), [(3, 3)])[None])[0]
+    assert np.allclose(q.data, expected, atol=1e-5) and int(np.argmax(q.data)) == a
+    robot.finish_move()
+    robot.show_until_episode((0, 5), [(3, 3)])                 # it reached the goal line
+    record = transitions.from_message(probe.wait_for("/agent/transition"))
+    assert record.action == a and record.outcome == "success" and record.terminal and record.reward == 25.0
+    assert np.array_equal(record.state, SPEC.encode((1, 5), [(3, 3)], dtype=np.uint8))
+    assert np.array_equal(record.next_state, SPEC.encode((0, 5), [(3, 3)], dtype=np.uint8))
+    assert (record.rows, record.cols, record.bits, record.episode) == (8, 10, 3, 1)
+    node.stop()

@@ -125,3 +125,19 @@ def test_bad_config_names_the_file(tmp_path):
     bad.write_text("arena: {rows: 8}\n")
     with pytest.raises(config.ConfigError, match="missing"):
         GridSpec.from_config(config.read_yaml(bad))
+
+
+def test_a_transition_record_round_trips_and_refuses_garbage():
+    import pytest
+    from gridnav_core import transitions
+    spec = GridSpec.from_config()
+    t = transitions.Transition(spec.encode((3, 4), [(2, 2)], np.uint8), 7, -1.41, spec.encode((2, 3), [(2, 2)], np.uint8),
+                               False, "move", 12, spec.rows, spec.cols, spec.bits_per_cell)
+    back = transitions.decode(transitions.encode(t))
+    assert (back.action, back.terminal, back.outcome, back.episode, back.rows) == (7, False, "move", 12, 8)
+    assert back.reward == pytest.approx(-1.41) and np.array_equal(back.state, t.state)
+    assert np.array_equal(back.next_state, t.next_state)
+    with pytest.raises(transitions.TransitionError, match="no GNT1 header"):
+        transitions.decode(b"hello")
+    with pytest.raises(transitions.TransitionError, match="a 8x10x3 record has 498 bytes, got 497"):
+        transitions.decode(transitions.encode(t)[:-1])

@@ -22,7 +22,7 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String, UInt8
 
-from gridnav_core import interfaces as ifc
+from gridnav_core import interfaces as ifc, transitions
 from gridnav_core import node as plumbing
 from gridnav_core.gridworld import GridSpec
 
@@ -84,6 +84,9 @@ class AgentNode(Node):
         self._state_time = -float("inf")
         self.action_pub = self.create_publisher(UInt8, ifc.ACTION.name, ifc.ACTION.pub_qos())
         self.episode_pub = self.create_publisher(String, ifc.AGENT_EPISODE.name, ifc.AGENT_EPISODE.pub_qos())
+        self.q_pub = self.create_publisher(ifc.Q_VALUES.msg_type, ifc.Q_VALUES.name, ifc.Q_VALUES.pub_qos())
+        self.transition_pub = self.create_publisher(ifc.TRANSITION.msg_type, ifc.TRANSITION.name,
+                                                    ifc.TRANSITION.pub_qos())
         states = self.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, self._on_state,
                                           ifc.GRID_STATE.sub_qos())
         self.state_topic = states.topic_name
@@ -189,16 +192,31 @@ class AgentNode(Node):
         obs = self._state.astype(np.float32)
         self._state = None  # each state is used once
         transition, summary, may_act = self.tracker.observe(obs)
-        if transition is not None and self.online is not None and self.online.explore:
-            self.online.store(transition)
+        if transition is not None:
+            # Every real move is kept (recorded, or learned by a fleet learner), learning or not.
+            self.transition_pub.publish(transitions.to_message(transition.record(self.spec)))
+            if self.online is not None and self.online.explore:
+                self.online.store(transition)
         if summary is not None:
             self._episode_over(summary)
         if not may_act:
             return
-        action = self.online.act(obs) if self.online is not None else int(self.policy.act(obs[None])[0])
+        if self.online is not None:
+            action, q = self.online.act_with_values(obs)
+        else:
+            q = self.policy.q_values(obs[None])[0]
+            action = int(q.argmax())
+        self.q_pub.publish(self._q_message(q))
         self.tracker.acted(obs, action)
         self.gate.sent(now)
         self.action_pub.publish(UInt8(data=action))
+
+    def _q_message(self, q):
+        from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
+        msg = ifc.Q_VALUES.msg_type(layout=MultiArrayLayout(
+            dim=[MultiArrayDimension(label="headings", size=len(q), stride=len(q))]))
+        msg.data = [float(v) for v in q]
+        return msg
 
     def _episode_over(self, summary) -> None:
         info = {"episode": summary.index, "outcome": summary.outcome, "steps": summary.steps,

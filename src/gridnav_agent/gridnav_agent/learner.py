@@ -81,6 +81,12 @@ class DQNLearner:
         self.updates = 0
 
     @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values of a (N, features) batch, with dropout off."""
+        self.online.eval()
+        return self.online(torch.as_tensor(obs, dtype=torch.float32, device=self.device)).cpu().numpy()
+
+    @torch.no_grad()
     def greedy(self, obs: np.ndarray) -> np.ndarray:
         """Greedy actions for a (N, features) batch, with dropout off."""
         self.online.eval()

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gridnav_core import transitions
 from gridnav_core.gridworld import Cell, GridSpec
 
 from .learner import DQNLearner, linear_schedule
@@ -41,10 +42,23 @@ def parse_state(spec: GridSpec, bits: np.ndarray) -> tuple[Cell | None, frozense
 class Transition:
     obs: np.ndarray
     action: int
-    reward: float
+    reward: float         # what the learner learns from (eq. 6, and the goal move charged if asked)
     next_obs: np.ndarray
     terminal: bool
     outcome: str          # "move" | "success" | "collision" | "timeout" | "bump"
+    env_reward: float = 0.0   # eq. 6 alone: what a recording keeps (gridnav_core.transitions)
+    episode: int = 0
+
+    def record(self, spec: GridSpec) -> transitions.Transition:
+        """The one transition record of recordings and the fleet learner."""
+        return transitions.Transition(self.obs.astype(np.uint8), self.action, self.env_reward,
+                                      self.next_obs.astype(np.uint8), self.terminal, self.outcome, self.episode,
+                                      spec.rows, spec.cols, spec.bits_per_cell)
+
+
+def learning_reward(spec: GridSpec, t: transitions.Transition, charge_goal_move: bool) -> float:
+    """The reward a learner learns a record with: eq. 6, minus the goal move's length if it charges it."""
+    return t.reward - (spec.move_cost(t.action) if t.outcome == "success" and charge_goal_move else 0.0)
 
 
 @dataclass
@@ -132,7 +146,8 @@ class EpisodeTracker:
             timeout = not out.terminated and self.steps >= self.spec.max_steps
             kind = ("success" if out.success else "collision" if out.collision
                     else "timeout" if timeout else "bump" if out.bumped else "move")
-            transition = Transition(prev_obs, action, reward, obs.copy(), out.terminated, kind)
+            transition = Transition(prev_obs, action, reward, obs.copy(), out.terminated, kind, out.reward,
+                                    self.episode + 1)
             self._prev = None
             if out.terminated or timeout:
                 summary = self._finish("success" if out.success else "collision" if out.collision else "timeout", obs)
@@ -227,9 +242,14 @@ class OnlineLearner:
         return linear_schedule(self.s.epsilon_start, self.s.epsilon_end, self.s.epsilon_decay_episodes, self.episodes)
 
     def act(self, obs: np.ndarray) -> int:
+        return self.act_with_values(obs)[0]
+
+    def act_with_values(self, obs: np.ndarray) -> tuple[int, np.ndarray]:
+        """ε-greedy action, and the Q-values of the state (whatever was chosen)."""
+        q = self.learner.q_values(obs[None])[0]
         if self.rng.random() < self.epsilon:
-            return int(self.rng.integers(self.spec.n_actions))
-        return int(self.learner.greedy(obs[None])[0])
+            return int(self.rng.integers(self.spec.n_actions)), q
+        return int(q.argmax()), q
 
     def store(self, t: Transition) -> None:
         self.buffer.add(t.obs[None], np.array([t.action]), np.array([t.reward], np.float32),
