@@ -141,3 +141,13 @@ def test_a_transition_record_round_trips_and_refuses_garbage():
         transitions.decode(b"hello")
     with pytest.raises(transitions.TransitionError, match="a 8x10x3 record has 498 bytes, got 497"):
         transitions.decode(transitions.encode(t)[:-1])
+
+
+def test_other_arenas_keep_the_papers_density_and_step_share():
+    spec = GridSpec.from_config()
+    assert spec.resized(8, 10) == spec
+    for rows, cols, most, steps in ((6, 8, 5, 39), (16, 20, 32, 100), (12, 15, 18, 75)):
+        other = spec.resized(rows, cols)
+        other.validate()
+        assert (other.rows, other.cols, other.random_obstacles, other.max_steps) == (rows, cols, (1, most), steps)
+        assert other.n_features == 3 * rows * cols

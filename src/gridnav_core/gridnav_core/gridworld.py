@@ -11,6 +11,7 @@ of the paper): cell ``(r, c)`` has index ``i = r * cols + c``, feature
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Iterable, Mapping, Sequence
@@ -91,6 +92,19 @@ class GridSpec:
         spec = cls(**fields)
         spec.validate()
         return spec
+
+    def resized(self, rows: int, cols: int) -> "GridSpec":
+        """The same world on an arena of ``rows`` x ``cols``, at the configured arena's density.
+
+        The random column's obstacle range keeps its share of the cells (1 to 8 in the paper's 80:
+        up to round(0.1 x rows x cols)) and the step limit its share of rows + cols (50 for 8 + 10).
+        """
+        def half_up(x: float) -> int:
+            return int(math.floor(x + 0.5))
+        lo, hi = self.random_obstacles
+        top = max(lo, half_up(hi * rows * cols / (self.rows * self.cols)))
+        return dataclasses.replace(self, rows=int(rows), cols=int(cols), random_obstacles=(lo, top),
+                                   max_steps=max(1, half_up(self.max_steps * (rows + cols) / (self.rows + self.cols))))
 
     def validate(self) -> None:
         if self.rows < 2 or self.cols < 1:

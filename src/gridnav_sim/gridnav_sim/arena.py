@@ -85,6 +85,7 @@ class EpisodeRecord:
     contact: list[float] | None = None  # where the robot touched the obstacle (x, y cells), collisions only
     hit: list[int] | None = None      # the obstacle cell hit, collisions only
     duration_s: float = 0.0           # wall-clock seconds from the start to the end
+    path: list[list[float]] = field(default_factory=list)   # [x, y] of the centre: the start, each stop, the end
     world: str = ""
     mode: str = ""
     extra: dict = field(default_factory=dict)
@@ -118,9 +119,17 @@ class Arena:
         self.optimal_cost = float(optimal_cost)
         self.moves, self.cost, self.bumps = 0, 0.0, 0
         self.started_at, self.done, self.outcome, self.record = t, False, None, None
+        self.trace: list[list[float]] = [[start[1] + 0.5, start[0] + 0.5]]
+
+    def _trace(self, pose: Pose) -> None:
+        """Keep a point of the path (a turn, a stop, the end), for the episode's picture."""
+        point = [round(pose.x, 3), round(pose.y, 3)]
+        if not self.trace or self.trace[-1] != point:
+            self.trace.append(point)
 
     def _finish(self, t: float, outcome: str, pose: Pose, path_length: float, **more) -> EpisodeRecord:
         self.done, self.outcome = True, outcome
+        self._trace(pose)
         cell = cell_of(pose.x, pose.y)
         self.record = EpisodeRecord(
             episode=self.episode, outcome=outcome, moves=self.moves, cost=round(self.cost, 6),
@@ -128,7 +137,7 @@ class Arena:
             start=list(self.start_cell), obstacles=sorted([list(o) for o in self.obstacles]),
             final_cell=list(cell) if cell else None,
             final_pose=[round(pose.x, 6), round(pose.y, 6), round(pose.heading, 6)],
-            duration_s=round(t - self.started_at, 3), **more)
+            duration_s=round(t - self.started_at, 3), path=list(self.trace), **more)
         return self.record
 
     def state(self, pose: Pose, dtype=np.uint8) -> np.ndarray:
@@ -220,6 +229,7 @@ class GridArena(Arena):
         self._pose = b
         self._move = None
         self.path_length += math.hypot(b.x - a.x, b.y - a.y)
+        self._trace(b)
         self.agent, self.heading = out.agent, b.heading
         if out.terminated or self.moves >= self.spec.max_steps:
             outcome = "success" if out.success else "collision" if out.collision else "timeout"

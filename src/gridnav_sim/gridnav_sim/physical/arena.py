@@ -228,6 +228,8 @@ class ContinuousArena(Arena):
         dx, dy = self._place_rng.normal(0.0, 1.0, 2) * rules.placement_sd_m / self.world.cell_size_m
         dh = math.radians(rules.placement_heading_sd_deg) * float(self._place_rng.normal())
         self.robot.place(t, start[1] + 0.5 + float(dx), start[0] + 0.5 + float(dy), dh)
+        placed = self.robot.pose
+        self.trace = [[round(placed.x, 3), round(placed.y, 3)]]
         self._hold = self._last_received != "stop"
         self._timeout_pending = False
         self._bumped_this_move = False
@@ -284,6 +286,7 @@ class ContinuousArena(Arena):
     def _on_motor(self, name: str, t: float) -> None:
         if self.done:
             return
+        self._trace(self.robot.pose)   # where each command found the robot: turns and stops
         if self._timeout_pending:
             return
         if name == "forward":
