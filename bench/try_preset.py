@@ -12,6 +12,7 @@ every milestone.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
 from gridnav_agent.presets import Preset, preset_mapping
@@ -36,7 +37,8 @@ def main() -> int:
         target = preset
         for k in path:
             target = target[k]
-        if last not in target:
+        known = {f.name for f in dataclasses.fields(Preset)} if not path else set(target)
+        if last not in target and last not in known:
             ap.error(f"preset {a.preset!r} has no {key!r}")
         target[last] = json.loads(value)
     preset = Preset.from_mapping(a.preset, preset)

@@ -111,3 +111,35 @@ def test_a_resume_continues_the_curve_and_the_tensorboard_events(tmp_path):
     steps = [e.step for e in events.Scalars("test/accuracy")]
     assert steps == [int(r["episodes"]) for r in rows], steps
     assert (run_dir / "accuracy.png").stat().st_size > 1000
+
+
+def test_a_version_1_checkpoint_loads_and_an_unknown_version_is_refused(tmp_path):
+    path, state = small(tmp_path)
+    payload = torch.load(path, weights_only=True)
+    payload["version"] = 1                      # what gridnav wrote before the window networks
+    torch.save(payload, tmp_path / "v1.pt")
+    assert load_policy(tmp_path / "v1.pt").act(np.zeros((1, 240), np.float32)).shape == (1,)
+    payload["version"] = 7
+    torch.save(payload, tmp_path / "v7.pt")
+    with pytest.raises(checkpoint.CheckpointError, match="checkpoint version 7; this gridnav reads versions 1, 2"):
+        load_policy(tmp_path / "v7.pt")
+
+
+def test_a_window_network_serves_any_arena_and_a_whole_state_one_only_its_own(tmp_path):
+    from gridnav_agent.networks import build_network
+    from gridnav_agent.presets import NetworkSpec
+    window = NetworkSpec.from_mapping({"type": "ego_window", "window": [9, 9], "hidden": [16]})
+    spec = GridSpec.from_config()
+    path = tmp_path / "window.pt"
+    checkpoint.save(path, build_network(window, spec).state_dict(),
+                    {"network": window.to_dict(), "grid": {"rows": 8, "cols": 10, "n_features": 240, "n_actions": 8}})
+    for rows, cols in ((6, 8), (8, 10), (16, 20)):
+        big = GridSpec.from_config().resized(rows, cols)
+        policy = load_policy(path, rows=rows, cols=cols)
+        states = np.stack([big.encode((rows - 1, 1), []), big.encode((2, cols - 2), [(1, cols - 2)])])
+        assert policy.act(states).shape == (2,)
+        with pytest.raises(ValueError, match=f"for this {rows}x{cols} arena"):
+            policy.act(np.zeros((1, 3), np.float32))
+    paper, _ = small(tmp_path, "paper.pt")
+    with pytest.raises(checkpoint.CheckpointError, match="trained for a 8x10 arena and cannot serve this 6x8 one"):
+        load_policy(paper, rows=6, cols=8)

@@ -85,3 +85,21 @@ def test_bad_actions_are_refused():
         venv.step(np.array([0, 1, 2, 8]))
     with pytest.raises(ValueError, match="integers"):
         venv.step(np.zeros(4))
+
+
+def test_outcomes_of_every_action_are_what_a_step_would_do():
+    from gridnav_core.gridworld import GridSpec
+    for rule in ("pass", "collide"):
+        spec = GridSpec.from_config(diagonal_past_obstacle=rule)
+        probe = VectorGridWorld(spec, 64, "dynamic-dynamic", 8, episode_seed=3)
+        probe.reset()
+        next_obs, reward, terminated = probe.outcomes()
+        for action in range(spec.n_actions):
+            twin = VectorGridWorld(spec, 64, "dynamic-dynamic", 8, episode_seed=3, autoreset=False)
+            twin.reset()
+            res = twin.step(np.full(64, action))
+            np.testing.assert_array_equal(reward[:, action], res.reward)
+            np.testing.assert_array_equal(terminated[:, action], res.terminated)
+            after = res.obs.copy()
+            after[res.done_index] = res.final_obs
+            np.testing.assert_array_equal(next_obs[:, action], after)

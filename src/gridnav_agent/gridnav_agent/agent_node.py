@@ -28,10 +28,10 @@ from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint
 from .learner import DQNLearner, LearnerSettings
-from .networks import build_network, describe
+from .networks import build_featurizer, build_network, describe
 from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
 from .policy import check_serves, load_network, load_policy
-from .presets import load_preset
+from .presets import NetworkSpec, load_preset
 
 DESCRIPTIONS = {
     "mode": "infer (greedy with the policy) | train (online ε-greedy Q-learning)",
@@ -70,9 +70,8 @@ class AgentNode(Node):
                 if not p.policy:
                     raise plumbing.ParameterError("infer mode needs -p policy:=<checkpoint> (train one with "
                                                  "`ros2 run gridnav_agent trainer`)")
-                self.policy = load_policy(p.policy, p.device)
+                self.policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols)
                 self.metadata = self.policy.metadata
-                check_serves(self.metadata, self.spec, p.policy)
                 charge = False
             else:
                 self._setup_training(p)
@@ -134,9 +133,10 @@ class AgentNode(Node):
                              "grid": {"rows": self.spec.rows, "cols": self.spec.cols, "bits": list(self.spec.bits),
                                       "n_features": self.spec.n_features, "n_actions": self.spec.n_actions}}
         learner = DQNLearner(net, LearnerSettings.from_preset(self.preset, p.lr), p.device)
+        featurize = build_featurizer(NetworkSpec.from_mapping(self.metadata["network"]), self.spec)
         self.online = OnlineLearner(self.spec, learner, OnlineSettings(
             p.epsilon_start, p.epsilon_end, p.epsilon_decay_episodes, p.batch_size, p.buffer_size,
-            p.learning_starts, p.updates_per_move, p.checkpoint_every, p.seed))
+            p.learning_starts, p.updates_per_move, p.checkpoint_every, p.seed), featurize)
         self.run_dir = Path(p.run_dir)
 
     # -------------------------------------------------------------- callbacks

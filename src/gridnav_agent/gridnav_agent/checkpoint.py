@@ -17,7 +17,11 @@ from typing import Any
 import torch
 
 FORMAT = "gridnav-checkpoint"
-VERSION = 1
+# 2: networks may take a featurizer's inputs (ego_window: a window on the agent, any arena) and
+# the metadata says which arenas it trained on. Version 1 files (networks on the whole state)
+# load as they are.
+VERSION = 2
+READS = (1, 2)
 
 
 class CheckpointError(ValueError):
@@ -91,8 +95,9 @@ def load(path: str | os.PathLike, device: str = "cpu") -> dict[str, Any]:
                               f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is a torch file but not a gridnav checkpoint")
-    if payload.get("version") != VERSION:
-        raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}, this gridnav reads {VERSION}")
+    if payload.get("version") not in READS:
+        raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}; this gridnav reads versions "
+                              f"{', '.join(map(str, READS))} (a newer gridnav wrote it?)")
     for key in ("metadata", "state_dict"):
         if not isinstance(payload.get(key), dict):
             raise CheckpointError(f"{path} lacks its {key}")

@@ -48,13 +48,14 @@ class LearnerSettings:
     target_update: int      # gradient steps between target syncs; 0 = no target network
     grad_clip: float        # max gradient norm; 0 = none
     fused_adam: bool = False
+    target_tau: float = 0.0  # > 0: the target follows the online net by this share every update (Polyak)
 
     @classmethod
     def from_preset(cls, preset: Preset, lr: float | None = None) -> "LearnerSettings":
         """The preset's learning numbers; ``lr`` (if given and not 0) replaces its learning rate."""
         return cls(gamma=preset.gamma, lr=lr or preset.lr, optimizer=preset.optimizer, loss=preset.loss,
                    double=preset.double, target_update=preset.target_update, grad_clip=preset.grad_clip,
-                   fused_adam=preset.fused_adam)
+                   fused_adam=preset.fused_adam, target_tau=preset.target_tau)
 
 
 class DQNLearner:
@@ -107,6 +108,10 @@ class DQNLearner:
             nn.utils.clip_grad_norm_(self.online.parameters(), s.grad_clip)
         self.optimizer.step()
         self.updates += 1
-        if s.target_update > 0 and self.updates % s.target_update == 0:
+        if s.target_tau > 0 and self.target is not self.online:
+            with torch.no_grad():   # a slowly following target: smoother than a sync every N steps
+                for t, o in zip(self.target.parameters(), self.online.parameters()):
+                    t.lerp_(o, s.target_tau)
+        elif s.target_update > 0 and self.updates % s.target_update == 0:
             self.target.load_state_dict(self.online.state_dict())
         return float(loss.detach())

@@ -1,11 +1,16 @@
-"""Q-networks: the paper's MLP and a convolutional alternative (no ROS import).
+"""Q-networks: the paper's MLP and the faster, size-independent alternatives (no ROS import).
 
-Both map a batch of 240-feature grid states to 8 Q-values. The convolutional
-net reads the state as an 8x10 picture with 3 channels (agent, goal,
-obstacle), computes Q-values for every cell with a fully convolutional trunk,
-and returns those of the agent's cell: the same obstacle pattern around the
-agent gets the same values wherever it is, so what is learned in one place
-holds in all others.
+A network maps a batch of *inputs* to 8 Q-values; a :class:`Featurizer` makes the inputs out
+of grid states of one arena (``rows * cols * bits`` features). For the paper's MLP and the
+other networks over the whole state, the inputs are the state itself (:class:`WholeState`);
+for ``ego_window`` they are a fixed-size window of the grid centred on the agent
+(:class:`AgentWindow`), the same size for every arena, so one trained network serves every
+arena: only the featurizer is built for the arena at hand. The replay buffer keeps inputs,
+so a learner can mix arenas of several sizes.
+
+The convolutional net reads the state as a picture with 3 channels (agent, goal, obstacle),
+computes Q-values for every cell with a fully convolutional trunk, and returns those of the
+agent's cell: the same obstacle pattern around the agent gets the same values wherever it is.
 """
 
 from __future__ import annotations
@@ -22,8 +27,14 @@ class MLPQNet(nn.Module):
     """Section III.C: input, hidden layers with ReLU (and dropout), linear output."""
 
     def __init__(self, n_inputs: int, hidden: list[int], n_actions: int, dropout: float = 0.0,
-                 dueling: bool = False):
+                 dueling: bool = False, move_costs: torch.Tensor | None = None):
         super().__init__()
+        # With move_costs, Q(s, a) = F(s, a) - cost(a): each move's own length (eq. 6: 1 or 1.41)
+        # is known, not learned, and the network learns only what follows the move. Two moves
+        # with the same future (a straight and a diagonal finish) then differ by their cost at
+        # once, instead of by a 0.41 the net must resolve against values of 25.
+        self.register_buffer("move_costs", move_costs if move_costs is not None else torch.zeros(n_actions),
+                             persistent=False)
         layers: list[nn.Module] = []
         width = n_inputs
         for h in hidden:
@@ -41,7 +52,7 @@ class MLPQNet(nn.Module):
         q = self.head(z)
         if self.dueling:
             q = self.value(z) + q - q.mean(dim=1, keepdim=True)
-        return q
+        return q - self.move_costs
 
 
 class GridConvQNet(nn.Module):
@@ -118,15 +129,80 @@ class EgoMLPQNet(nn.Module):
         return padded.gather(2, index[:, None, :].expand(n, 3, -1)).view(n, 3, self.win_r, self.win_c)
 
 
+class Featurizer(nn.Module):
+    """Grid states of one arena in, a network's inputs out (no parameters)."""
+
+    n_inputs: int
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+
+class WholeState(Featurizer):
+    """The state itself: for networks built for one arena's size."""
+
+    def __init__(self, spec: GridSpec):
+        super().__init__()
+        self.n_inputs = spec.n_features
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return obs
+
+
+class AgentWindow(Featurizer):
+    """A ``win_rows`` x ``win_cols`` window of the grid centred on the agent, whatever the arena.
+
+    Three planes: obstacles, the goal line, and ones where the window lies inside the arena
+    (cells outside it read 0 in all three: the wall). An obstacle one cell ahead is the same
+    input wherever the agent stands and however big the arena is; beyond the window the arena
+    is unseen, so a big arena's far end is learned as "goal not in view yet".
+    """
+
+    def __init__(self, spec: GridSpec, win_rows: int, win_cols: int):
+        super().__init__()
+        self.rows, self.cols, self.bits = spec.rows, spec.cols, spec.bits_per_cell
+        self.goal_bit, self.obstacle_bit, self.agent_bit = spec.goal_bit, spec.obstacle_bit, spec.agent_bit
+        self.win_rows, self.win_cols = win_rows, win_cols
+        self.half_r, self.half_c = win_rows // 2, win_cols // 2
+        self.n_inputs = 3 * win_rows * win_cols
+        # The grid padded by half a window on every side; window cell (i, j) of an agent at
+        # (r, c) is padded cell (r + i, c + j).
+        self.pad_cols = self.cols + 2 * self.half_c
+        window = torch.arange(win_rows)[:, None] * self.pad_cols + torch.arange(win_cols)
+        self.register_buffer("window", window.flatten(), persistent=False)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        n, R, C = obs.shape[0], self.rows, self.cols
+        grid = obs.view(n, R, C, self.bits)
+        planes = torch.stack([grid[..., self.obstacle_bit], grid[..., self.goal_bit], torch.ones_like(grid[..., 0])],
+                             dim=1)
+        padded = nn.functional.pad(planes, (self.half_c, self.half_c, self.half_r, self.half_r)).flatten(2)
+        agent = grid[..., self.agent_bit].flatten(1).argmax(dim=1)
+        index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window[None, :]
+        return padded.gather(2, index[:, None, :].expand(n, 3, -1)).flatten(1)
+
+
+def build_featurizer(net: NetworkSpec, spec: GridSpec) -> Featurizer:
+    """What turns ``spec``'s grid states into the inputs of a :class:`NetworkSpec`'s network."""
+    if net.type == "ego_window":
+        return AgentWindow(spec, *net.window)
+    return WholeState(spec)
+
+
 def build_network(net: NetworkSpec, spec: GridSpec) -> nn.Module:
-    """A Q-network of a preset's :class:`NetworkSpec` for the arena of ``spec``."""
+    """A Q-network of a preset's :class:`NetworkSpec` for the arena of ``spec`` (its inputs:
+    :func:`build_featurizer`'s)."""
     if net.type == "mlp":
         return MLPQNet(spec.n_features, list(net.hidden), spec.n_actions, net.dropout, net.dueling)
     if net.type == "ego_mlp":
         return EgoMLPQNet(spec, list(net.hidden), net.dueling)
     if net.type == "grid_conv":
         return GridConvQNet(spec, net.channels, net.layers, net.kernel)
-    raise ValueError(f"unknown network type {net.type!r}; expected mlp, ego_mlp or grid_conv")
+    if net.type == "ego_window":
+        costs = torch.tensor(spec.move_costs, dtype=torch.float32) if net.known_costs else None
+        return MLPQNet(3 * net.window[0] * net.window[1], list(net.hidden), spec.n_actions, dueling=net.dueling,
+                       move_costs=costs)
+    raise ValueError(f"unknown network type {net.type!r}; expected mlp, ego_mlp, grid_conv or ego_window")
 
 
 def describe(net: NetworkSpec, spec: GridSpec) -> str:
@@ -136,4 +212,8 @@ def describe(net: NetworkSpec, spec: GridSpec) -> str:
     if net.type == "ego_mlp":
         return ("ego_mlp " + "-".join(str(w) for w in [spec.n_features, *net.hidden, spec.n_actions])
                 + " (agent-centred view)")
+    if net.type == "ego_window":
+        rows, cols = net.window
+        return ("ego_window " + "-".join(str(w) for w in [3 * rows * cols, *net.hidden, spec.n_actions])
+                + f" ({rows}x{cols} window on the agent, any arena)")
     return f"grid_conv {net.layers}x{net.channels}ch -> {spec.n_actions} at the agent's cell"

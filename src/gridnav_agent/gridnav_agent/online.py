@@ -24,11 +24,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from gridnav_core import transitions
 from gridnav_core.gridworld import Cell, GridSpec
 
 from .learner import DQNLearner, linear_schedule
+from .networks import Featurizer, WholeState
 from .replay import ReplayBuffer
 
 
@@ -222,11 +224,13 @@ class OnlineSettings:
 class OnlineLearner:
     """ε-greedy Q-learning on real transitions, starting from given weights."""
 
-    def __init__(self, spec: GridSpec, learner: DQNLearner, settings: OnlineSettings):
+    def __init__(self, spec: GridSpec, learner: DQNLearner, settings: OnlineSettings,
+                 featurize: Featurizer | None = None):
         self.spec = spec
         self.learner = learner
         self.s = settings
-        self.buffer = ReplayBuffer(settings.buffer_size, spec.n_features, seed=settings.seed,
+        self.featurize = featurize if featurize is not None else WholeState(spec)
+        self.buffer = ReplayBuffer(settings.buffer_size, self.featurize.n_inputs, seed=settings.seed,
                                    device=str(learner.device))
         self.rng = np.random.default_rng(settings.seed)
         self.episodes = 0
@@ -244,16 +248,21 @@ class OnlineLearner:
     def act(self, obs: np.ndarray) -> int:
         return self.act_with_values(obs)[0]
 
+    def inputs(self, obs: np.ndarray) -> np.ndarray:
+        """The network's inputs for (N, features) grid states."""
+        with torch.no_grad():
+            return self.featurize(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
     def act_with_values(self, obs: np.ndarray) -> tuple[int, np.ndarray]:
         """ε-greedy action, and the Q-values of the state (whatever was chosen)."""
-        q = self.learner.q_values(obs[None])[0]
+        q = self.learner.q_values(self.inputs(obs[None]))[0]
         if self.rng.random() < self.epsilon:
             return int(self.rng.integers(self.spec.n_actions)), q
         return int(q.argmax()), q
 
     def store(self, t: Transition) -> None:
-        self.buffer.add(t.obs[None], np.array([t.action]), np.array([t.reward], np.float32),
-                        t.next_obs[None], np.array([float(t.terminal)], np.float32))
+        self.buffer.add(self.inputs(t.obs[None]), np.array([t.action]), np.array([t.reward], np.float32),
+                        self.inputs(t.next_obs[None]), np.array([float(t.terminal)], np.float32))
         self.transitions += 1
         if len(self.buffer) >= self.s.learning_starts:
             self.owed_updates += self.s.updates_per_move

@@ -5,6 +5,12 @@ Used by the agent node and by anyone evaluating a checkpoint::
     from gridnav_agent.policy import load_policy
     policy = load_policy("runs/fast/policy.pt")
     actions = policy.act(obs)          # obs (N, 240) float32 -> (N,) int64
+    big = load_policy("runs/fast/policy.pt", rows=16, cols=20)
+    big.act(states)                    # (N, 16*20*3): a network that serves any arena (ego_window)
+
+A checkpoint's network serves the arena it was built for; an ``ego_window`` network serves
+any (only its featurizer is built for the arena asked for). A network that cannot serve the
+arena asked for is refused with the reason (the ``paper`` preset's 240 inputs serve 8x10 only).
 """
 
 from __future__ import annotations
@@ -18,18 +24,21 @@ import torch
 from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint
-from .networks import build_network
+from .networks import build_featurizer, build_network
 from .presets import NetworkSpec
 
 
 class Policy:
-    """The greedy policy of a Q-network."""
+    """The greedy policy of a Q-network, on the arena of ``spec``."""
 
-    def __init__(self, net: torch.nn.Module, metadata: dict[str, Any], device: str = "cpu"):
-        self.net = net.to(device).eval()
-        self.metadata = metadata
+    def __init__(self, net: torch.nn.Module, metadata: dict[str, Any], device: str = "cpu",
+                 spec: GridSpec | None = None):
         self.device = torch.device(device)
-        self.n_features = int(metadata["grid"]["n_features"])
+        self.net = net.to(self.device).eval()
+        self.metadata = metadata
+        self.spec = spec or grid_of(metadata)
+        self.featurize = build_featurizer(NetworkSpec.from_mapping(metadata["network"]), self.spec).to(self.device)
+        self.n_features = self.spec.n_features
 
     @torch.no_grad()
     def q_values(self, obs) -> np.ndarray:
@@ -37,8 +46,9 @@ class Policy:
         if x.ndim == 1:
             x = x[None]
         if x.ndim != 2 or x.shape[1] != self.n_features:
-            raise ValueError(f"observations must have shape (N, {self.n_features}), got {np.shape(obs)}")
-        return self.net(torch.from_numpy(x).to(self.device)).cpu().numpy()
+            raise ValueError(f"observations must have shape (N, {self.n_features}) for this "
+                             f"{self.spec.rows}x{self.spec.cols} arena, got {np.shape(obs)}")
+        return self.net(self.featurize(torch.from_numpy(x).to(self.device))).cpu().numpy()
 
     def act(self, obs) -> np.ndarray:
         """Greedy integer actions, shape (N,)."""
@@ -60,7 +70,7 @@ def grid_of(metadata: dict[str, Any]) -> GridSpec:
         extra = {"bits": tuple(grid["bits"])} if "bits" in grid else {}
         if not (2 <= rows <= 64 and 1 <= cols <= 64):
             raise ValueError(f"an arena of {rows}x{cols} cells")
-        return GridSpec.from_config(rows=rows, cols=cols, **extra)
+        return GridSpec.from_config(**extra).resized(rows, cols)
     except (KeyError, TypeError, ValueError) as exc:
         raise checkpoint.CheckpointError(f"its grid metadata is not an arena: {exc}") from None
 
@@ -121,13 +131,31 @@ def load_network(path: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn
 def check_serves(metadata: dict[str, Any], spec: GridSpec, path: str | os.PathLike = "the policy") -> None:
     """CheckpointError unless the checkpoint's network can act on states of ``spec``'s arena."""
     grid = grid_of(metadata)
-    if (grid.rows, grid.cols, grid.bits) != (spec.rows, spec.cols, spec.bits):
+    try:
+        any_arena = NetworkSpec.from_mapping(metadata.get("network") or {}).any_arena
+    except ValueError:
+        any_arena = False
+    if grid.bits != spec.bits:
+        raise checkpoint.CheckpointError(f"{path} reads the cell bits in the order {list(grid.bits)}; this arena's "
+                                         f"are {list(spec.bits)} (config/gridnav.yaml, arena bits)")
+    if not any_arena and (grid.rows, grid.cols) != (spec.rows, spec.cols):
         raise checkpoint.CheckpointError(
             f"{path} was trained for a {grid.rows}x{grid.cols} arena and cannot serve this "
-            f"{spec.rows}x{spec.cols} one (config/gridnav.yaml, arena rows and cols)")
+            f"{spec.rows}x{spec.cols} one: its {metadata.get('network_shape') or 'network'} takes exactly "
+            f"{grid.n_features} inputs (an ego_window network, the fast preset's, serves any arena)")
 
 
-def load_policy(path: str | os.PathLike, device: str = "cpu") -> Policy:
-    """The greedy policy stored in a checkpoint (``policy.pt`` of a run directory)."""
+def load_policy(path: str | os.PathLike, device: str = "cpu", rows: int | None = None,
+                cols: int | None = None) -> Policy:
+    """The greedy policy stored in a checkpoint (``policy.pt`` of a run directory).
+
+    ``rows`` and ``cols`` ask for another arena than the one it was trained on (at the
+    configured density: ``GridSpec.resized``); a network that cannot serve it is refused.
+    """
     net, payload = load_network(path, device)
-    return Policy(net, payload["metadata"], device)
+    metadata = payload["metadata"]
+    spec = grid_of(metadata)
+    if rows is not None or cols is not None:
+        spec = GridSpec.from_config(bits=spec.bits).resized(rows or spec.rows, cols or spec.cols)
+        check_serves(metadata, spec, path)
+    return Policy(net, metadata, device, spec)

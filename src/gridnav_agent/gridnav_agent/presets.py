@@ -17,7 +17,7 @@ from typing import Any, Mapping
 from gridnav_core import config
 
 PRESETS_FILE = "agent.yaml"
-NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv")
+NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv", "ego_window")
 OPTIMIZERS = ("rmsprop", "adam")
 LOSSES = ("mse", "huber")
 
@@ -26,17 +26,25 @@ LOSSES = ("mse", "huber")
 class NetworkSpec:
     """The Q-network's shape (``gridnav_agent.networks.build_network`` builds it)."""
 
-    type: str                          #: mlp (the paper's), ego_mlp (agent-centred view), grid_conv
-    hidden: tuple[int, ...] = ()       #: mlp, ego_mlp: widths of the hidden layers
+    type: str                          #: mlp (the paper's), ego_mlp (agent-centred view), grid_conv, ego_window
+    hidden: tuple[int, ...] = ()       #: mlp, ego_mlp, ego_window: widths of the hidden layers
     dropout: float = 0.0               #: mlp: dropout after each hidden layer
     dueling: bool = False              #: mlp, ego_mlp: dueling value and advantage heads
     channels: int = 0                  #: grid_conv: channels per layer
     layers: int = 0                    #: grid_conv: convolution layers
     kernel: int = 3                    #: grid_conv: kernel size
+    window: tuple[int, int] = (0, 0)   #: ego_window: rows and columns of the window on the agent (odd)
+    known_costs: bool = False          #: ego_window: Q = learned - each move's own length (known, not learned)
 
     # The keys each type takes, in the YAML and in a checkpoint's metadata.
     KEYS = {"mlp": ("hidden", "dropout", "dueling"), "ego_mlp": ("hidden", "dueling"),
-            "grid_conv": ("channels", "layers", "kernel")}
+            "grid_conv": ("channels", "layers", "kernel"),
+            "ego_window": ("window", "hidden", "dueling", "known_costs")}
+
+    @property
+    def any_arena(self) -> bool:
+        """Its weights serve an arena of any size (only the featurizer depends on it)."""
+        return self.type == "ego_window"
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], where: str = "network") -> "NetworkSpec":
@@ -48,13 +56,15 @@ class NetworkSpec:
         if unknown:
             raise config.ConfigError(f"{where}: a {kind} network has no {', '.join(unknown)}; "
                                      f"it takes {', '.join(cls.KEYS[kind])}")
-        defaults = {"ego_mlp": {"dueling": True}}.get(kind, {})
+        defaults = {"ego_mlp": {"dueling": True}, "ego_window": {"dueling": True}}.get(kind, {})
         values = {**defaults, **{k: v for k, v in data.items() if k != "type"}}
         try:
             spec = cls(type=kind, hidden=tuple(int(h) for h in values.get("hidden", ())),
                        dropout=float(values.get("dropout", 0.0)), dueling=_bool(values.get("dueling", False), where),
                        channels=int(values.get("channels", 0)), layers=int(values.get("layers", 0)),
-                       kernel=int(values.get("kernel", 3)))
+                       kernel=int(values.get("kernel", 3)),
+                       window=tuple(int(v) for v in values.get("window", (0, 0))),
+                       known_costs=_bool(values.get("known_costs", False), where))
         except (TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: {exc}") from None
         spec.validate(where)
@@ -67,6 +77,10 @@ class NetworkSpec:
             raise config.ConfigError(f"{where}: dropout must be in [0, 1), got {self.dropout}")
         if self.type == "grid_conv" and (self.channels < 1 or self.layers < 1 or self.kernel < 1 or self.kernel % 2 == 0):
             raise config.ConfigError(f"{where}: grid_conv needs channels >= 1, layers >= 1 and an odd kernel")
+        if self.type == "ego_window" and (len(self.window) != 2 or min(self.window) < 1
+                                          or any(w % 2 == 0 for w in self.window) or max(self.window) > 99):
+            raise config.ConfigError(f"{where}: ego_window needs window: [rows, cols], both odd, 1..99, "
+                                     f"got {list(self.window)}")
 
     def to_dict(self) -> dict[str, Any]:
         """The YAML form: the type and the keys it takes."""
@@ -83,7 +97,12 @@ class Epsilon:
 
     start: float                       #: ε at the first episode
     end: float                         #: ε from the end of the decay on
-    decay_fraction: float              #: share of the episode budget over which ε falls
+    decay_fraction: float = 0.0        #: share of the episode budget over which ε falls (the paper's way) ...
+    decay_episodes: int = 0            #: ... or this many episodes, whatever the budget (one of the two)
+
+    def decay_over(self, budget: int) -> float:
+        """Episodes over which ε falls, for a training budget of ``budget`` episodes."""
+        return float(self.decay_episodes) if self.decay_episodes else self.decay_fraction * budget
 
 
 @dataclass(frozen=True)
@@ -107,6 +126,9 @@ class Preset:
     epsilon: Epsilon                   #: exploration
     charge_goal_move: bool = False     #: the learner also charges the goal move its length (tie-break to shortest)
     fused_adam: bool = False           #: torch's fused Adam step (same maths, one kernel)
+    target_tau: float = 0.0            #: > 0: Polyak-averaged target network (replaces the sync every target_update)
+    mirror: bool = False               #: also learn each transition mirrored left to right (the world's symmetry)
+    all_actions: bool = False          #: learn all 8 moves of each visited state, from the simulator's rules (its model)
 
     @classmethod
     def from_mapping(cls, name: str, data: Mapping[str, Any]) -> "Preset":
@@ -127,9 +149,13 @@ class Preset:
                 batch_size=_int(data["batch_size"], where), buffer_size=_int(data["buffer_size"], where),
                 learning_starts=_int(data["learning_starts"], where), n_envs=_int(data["n_envs"], where),
                 updates_per_step=float(data["updates_per_step"]), grad_clip=float(data["grad_clip"]),
-                epsilon=Epsilon(float(eps["start"]), float(eps["end"]), float(eps["decay_fraction"])),
+                epsilon=Epsilon(float(eps["start"]), float(eps["end"]), float(eps.get("decay_fraction", 0.0)),
+                                _int(eps.get("decay_episodes", 0), where)),
                 charge_goal_move=_bool(data.get("charge_goal_move", False), where),
-                fused_adam=_bool(data.get("fused_adam", False), where))
+                fused_adam=_bool(data.get("fused_adam", False), where),
+                target_tau=float(data.get("target_tau", 0.0)),
+                mirror=_bool(data.get("mirror", False), where),
+                all_actions=_bool(data.get("all_actions", False), where))
         except (KeyError, TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: bad or missing {exc}") from None
         preset.validate()
@@ -149,9 +175,12 @@ class Preset:
             (self.n_envs >= 1, f"n_envs must be at least 1, got {self.n_envs}"),
             (self.updates_per_step >= 0, f"updates_per_step must be 0 or more, got {self.updates_per_step}"),
             (self.grad_clip >= 0, f"grad_clip must be 0 or more, got {self.grad_clip}"),
+            (0 <= self.target_tau <= 1, f"target_tau must be in [0, 1], got {self.target_tau}"),
             (0 <= self.epsilon.end <= self.epsilon.start <= 1, f"epsilon needs 0 <= end <= start <= 1, got {self.epsilon}"),
             (0 <= self.epsilon.decay_fraction <= 1, f"epsilon decay_fraction must be in [0, 1], got "
                                                     f"{self.epsilon.decay_fraction}"),
+            (self.epsilon.decay_episodes >= 0 and (self.epsilon.decay_fraction > 0) != (self.epsilon.decay_episodes > 0),
+             "epsilon needs one of decay_fraction (of the budget) or decay_episodes"),
         ]
         for ok, message in checks:
             if not ok:
@@ -166,7 +195,7 @@ class Preset:
     def config_dict(self) -> dict[str, Any]:
         """Everything but the network, in the YAML form (a checkpoint's ``config`` metadata)."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "network")}
-        out["epsilon"] = dataclasses.asdict(self.epsilon)
+        out["epsilon"] = {k: v for k, v in dataclasses.asdict(self.epsilon).items() if v or k in ("start", "end")}
         return out
 
 

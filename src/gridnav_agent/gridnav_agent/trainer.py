@@ -28,7 +28,7 @@ from gridnav_sim.vector import VectorGridWorld
 from . import checkpoint
 from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate
 from .learner import DQNLearner, LearnerSettings, linear_schedule
-from .networks import build_network, describe
+from .networks import WholeState, build_featurizer, build_network, describe
 from .policy import check_serves, load_network
 from .presets import NetworkSpec, Preset, load_preset
 from .replay import ReplayBuffer
@@ -59,6 +59,9 @@ class RunSettings:
     tensorboard: bool = True
     diagonal_past_obstacle: str = ""  # pass | collide; "" = config/gridnav.yaml's
     checkpoint_every_s: float = 30.0  # seconds between saves of checkpoints/latest.pt, besides evaluations
+    # Arenas to train on, as (rows, cols): () = the configured arena only. Each gets the preset's
+    # n_envs games side by side; a network whose weights serve any arena (ego_window) is needed.
+    train_sizes: tuple[tuple[int, int], ...] = ()
 
     def check(self) -> None:
         """ValueError naming the first setting that cannot work."""
@@ -78,6 +81,25 @@ class RunSettings:
             raise ValueError(f"eval_at milestones must be 0 or more, got {list(self.eval_at)}")
         if not self.checkpoint_every_s > 0:
             raise ValueError(f"checkpoint_every_s must be a positive number of seconds, got {self.checkpoint_every_s}")
+        for size in self.train_sizes:
+            if len(size) != 2 or not (2 <= size[0] <= 64 and 1 <= size[1] <= 64):
+                raise ValueError(f"train_sizes must be (rows, cols) pairs of 2..64 and 1..64, got {size!r}")
+
+
+class World:
+    """One arena being trained on: its batched games, and what turns their states into inputs."""
+
+    def __init__(self, spec: GridSpec, venv: VectorGridWorld, featurize):
+        self.spec, self.venv, self.featurize = spec, venv, featurize
+        self.identity = isinstance(featurize, WholeState)
+        self.obs = venv.reset()
+
+    def inputs(self, obs: np.ndarray) -> np.ndarray:
+        """The network's inputs for these states (0/1 values, kept as uint8 in the replay buffer)."""
+        if self.identity:
+            return obs
+        with torch.no_grad():
+            return self.featurize(torch.from_numpy(obs)).numpy()
 
 
 @dataclass
@@ -104,13 +126,18 @@ class Trainer:
         torch.manual_seed(run.seed)
         self.rng = np.random.default_rng(run.seed)
         self.learner = DQNLearner(build_network(p.network, self.spec), LearnerSettings.from_preset(p), run.device)
-        self.buffer = ReplayBuffer(p.buffer_size, self.spec.n_features, seed=run.seed, device=run.device)
+        self.featurize = build_featurizer(p.network, self.spec)
+        self.buffer = ReplayBuffer(p.buffer_size, self.featurize.n_inputs, seed=run.seed, device=run.device)
         self.n_envs = p.n_envs
         self._charge_goal_move = p.charge_goal_move
+        self._mirror = self.spec.mirror_actions if p.mirror else None
         self._move_costs = self.spec.move_costs.astype(np.float32)
-        self.venv = VectorGridWorld(self.spec, self.n_envs, run.scenario, run.obstacles,
-                                    layout_seed=run.layout_seed, episode_seed=run.seed)
-        self._eps = (p.epsilon.start, p.epsilon.end, p.epsilon.decay_fraction * run.episodes)
+        self.sizes = [tuple(s) for s in run.train_sizes] or [(self.spec.rows, self.spec.cols)]
+        if self.sizes != [(self.spec.rows, self.spec.cols)] and not p.network.any_arena:
+            raise ValueError(f"train_sizes {self.sizes} need a network that serves any arena (ego_window); "
+                             f"preset {p.name!r} builds {describe(p.network, self.spec)}")
+        self._make_worlds(run.seed)
+        self._eps = (p.epsilon.start, p.epsilon.end, p.epsilon.decay_over(run.episodes))
         self.episodes = self.steps = 0
         self.history: list[dict] = []
         self.losses: list[float] = []
@@ -126,7 +153,6 @@ class Trainer:
         # A milestone is due once the episode count reaches it; on resume, those reached are behind us.
         self._milestone_index = sum(1 for m in self.milestones if m <= self.episodes and (m > 0 or self.episodes > 0))
         self._last_save = time.perf_counter()
-        self.obs = self.venv.reset()
         self.run_dir = Path(run.run_dir) if run.run_dir else None
         self._writer = None
         if self.run_dir:
@@ -149,11 +175,44 @@ class Trainer:
         start, end, duration = self._eps
         return linear_schedule(start, end, duration, self.episodes)
 
-    def act(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
-        actions = self.learner.greedy(obs)
+    def _make_worlds(self, episode_seed) -> None:
+        """The batched games of every training arena (the first on ``episode_seed`` itself)."""
+        self.worlds = []
+        for i, (rows, cols) in enumerate(self.sizes):
+            spec = self.spec if (rows, cols) == (self.spec.rows, self.spec.cols) else self.spec.resized(rows, cols)
+            base = list(episode_seed) if isinstance(episode_seed, (tuple, list)) else [episode_seed]
+            seed = episode_seed if i == 0 else [*base, 7919, rows, cols]   # a stream of its own per arena
+            venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
+                                   layout_seed=self.run.layout_seed, episode_seed=seed)
+            self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
+
+    def act(self, inputs: np.ndarray, epsilon: float) -> np.ndarray:
+        actions = self.learner.greedy(inputs)
         explore = self.rng.random(len(actions)) < epsilon
         actions[explore] = self.rng.integers(0, self.spec.n_actions, size=int(explore.sum()))
         return actions
+
+    def _store(self, world: World, obs, x, actions, reward, next_obs, terminated) -> None:
+        self.buffer.add(x, actions, reward, world.inputs(next_obs), terminated)
+        if self._mirror is not None:   # the same moves seen in a mirror: as true, and free
+            spec = world.spec
+            self.buffer.add(world.inputs(spec.mirror_states(obs)), self._mirror[actions], reward,
+                            world.inputs(spec.mirror_states(next_obs)), terminated)
+
+    def _learn_every_move(self, world: World, obs: np.ndarray, x: np.ndarray) -> None:
+        """All 8 moves of each state now, by the simulator's rules: the grid world is its own model."""
+        n, acts = obs.shape[0], self.spec.n_actions
+        next_obs, reward, terminated = world.venv.outcomes()
+        actions = np.tile(np.arange(acts), n)
+        reward = reward.reshape(-1)
+        if self._charge_goal_move:
+            reward = reward - (reward == self.spec.rewards.goal) * self._move_costs[actions]
+        self._store(world, np.repeat(obs, acts, axis=0), np.repeat(x, acts, axis=0), actions, reward,
+                    next_obs.reshape(n * acts, -1), terminated.reshape(-1))
+
+    def greedy(self, obs: np.ndarray, world: "World | None" = None) -> np.ndarray:
+        """Greedy actions for grid states of the main arena (or of ``world``'s)."""
+        return self.learner.greedy((world or self.worlds[0]).inputs(obs))
 
     def train_for(self, seconds: float = 0.25, on_eval: Callable[[dict], None] | None = None) -> Progress:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""
@@ -165,22 +224,27 @@ class Trainer:
             self._run_milestone(on_eval)
             tick = time.perf_counter()
         while not self.done and time.perf_counter() - start < seconds:
-            obs = self.obs.copy()  # the simulator rewrites its observation buffer in place
-            actions = self.act(obs, self.epsilon)
-            res = self.venv.step(actions)
-            next_obs = res.obs.copy()
-            next_obs[res.done_index] = res.final_obs
-            reward = res.reward
-            if self._charge_goal_move:
-                # Eq. 6 pays +25 flat for entering the goal, so the last move's length is free and
-                # a diagonal finish ties a straight one; charging it makes the shortest path win.
-                reward = reward - res.success * self._move_costs[actions]
-            self.buffer.add(obs, actions, reward, next_obs, res.terminated)
-            self.obs = res.obs
-            self.steps += self.n_envs
-            self.episodes += len(res.done_index)
+            for world in self.worlds:
+                obs = world.obs.copy()   # the simulator rewrites its observation buffer in place
+                x = world.inputs(obs)
+                actions = self.act(x, self.epsilon)
+                if self.preset.all_actions:
+                    self._learn_every_move(world, obs, x)
+                res = world.venv.step(actions)
+                next_obs = res.obs.copy()
+                next_obs[res.done_index] = res.final_obs
+                reward = res.reward
+                if self._charge_goal_move:
+                    # Eq. 6 pays +25 flat for entering the goal, so the last move's length is free and
+                    # a diagonal finish ties a straight one; charging it makes the shortest path win.
+                    reward = reward - res.success * self._move_costs[actions]
+                if not self.preset.all_actions:   # (with all_actions, this move is among those stored)
+                    self._store(world, obs, x, actions, reward, next_obs, res.terminated)
+                world.obs = res.obs
+                self.steps += self.n_envs
+                self.episodes += len(res.done_index)
             if len(self.buffer) >= starts:
-                self._update_credit += ratio * self.n_envs
+                self._update_credit += ratio * self.n_envs * len(self.worlds)
                 while self._update_credit >= 1.0:
                     self.losses.append(self.learner.update(self.buffer.sample(batch)))
                     self._update_credit -= 1.0
@@ -216,7 +280,7 @@ class Trainer:
     # ------------------------------------------------------------ evaluation
     def test(self, n_episodes: int | None = None) -> EvalResult:
         """Test accuracy of the greedy policy on episode seeds never used in training."""
-        return evaluate(self.learner.greedy, self.spec, self.run.scenario, self.run.obstacles,
+        return evaluate(self.greedy, self.spec, self.run.scenario, self.run.obstacles,
                         self.run.layout_seed, self.run.seed + TEST_SEED_OFFSET,
                         n_episodes or self.run.test_episodes)
 
@@ -264,7 +328,7 @@ class Trainer:
         return {
             "preset": self.preset.name, "network": self.preset.network.to_dict(),
             "network_shape": describe(self.preset.network, self.spec),
-            "grid": grid_metadata(self.spec),
+            "grid": grid_metadata(self.spec), "trained_on": [list(size) for size in self.sizes],
             "config": self.preset.config_dict(),
             "scenario": r.scenario, "obstacles": r.obstacles, "seed": r.seed, "layout_seed": r.layout_seed,
             "episodes_trained": self.episodes, "steps_trained": self.steps, "updates": self.learner.updates,
@@ -309,8 +373,7 @@ class Trainer:
         self._wall = float(counters.get("wall_time", 0.0))
         self.history = [dict(row) for row in payload.get("history", []) if isinstance(row, dict)]
         # A new stream of layouts, so resumed training does not replay the first run's episodes.
-        self.venv = VectorGridWorld(self.spec, self.n_envs, self.run.scenario, self.run.obstacles,
-                                    layout_seed=self.run.layout_seed, episode_seed=(self.run.seed, self.episodes))
+        self._make_worlds((self.run.seed, self.episodes))
 
     def finish(self) -> Path | None:
         """Write ``policy.pt`` and the accuracy plot into the run directory."""

@@ -178,6 +178,21 @@ class GridSpec:
         dr, dc = _COMPASS[self.headings[int(action)]]
         return bool(dr and dc)
 
+    @property
+    def mirror_actions(self) -> np.ndarray:
+        """(8,) the action that mirrors each action left to right (E and W swap, N stays)."""
+        deltas = [tuple(d) for d in self.deltas.tolist()]
+        return np.array([deltas.index((dr, -dc)) for dr, dc in deltas], dtype=np.int64)
+
+    def mirror_states(self, states: np.ndarray) -> np.ndarray:
+        """(N, features) states mirrored left to right (column c becomes cols - 1 - c).
+
+        The grid world is symmetric that way (the end line is a whole row), so a mirrored
+        transition, with :attr:`mirror_actions`, is as true as the one it came from.
+        """
+        n = states.shape[0]
+        return states.reshape(n, self.rows, self.cols, self.bits_per_cell)[:, :, ::-1, :].reshape(n, -1)
+
     def heading_radians(self, action: int) -> float:
         """The heading of an action, clockwise from north (towards row 0), in radians in [0, 2 pi)."""
         dr, dc = _COMPASS[self.headings[int(action)]]

@@ -124,6 +124,34 @@ class VectorGridWorld:
         if self.track_optimal:
             self.optimal_cost[rows] = cost_to_goal(self.spec, mask)[np.arange(len(rows)), agent]
 
+    # ------------------------------------------------------------------- model
+    def outcomes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What every action would do from every environment's state now, without moving.
+
+        The grid world's own rules (the tables :meth:`step` uses): ``(next_obs, reward,
+        terminated)`` of shapes (N, 8, features), (N, 8), (N, 8). A learner that knows the
+        simulator is its model can learn from all eight moves of each state it visits.
+        """
+        n, acts = self.n_envs, self._n_actions
+        key = self.cell[:, None] * acts + np.arange(acts)[None, :]            # (N, 8)
+        nxt = self._next[key]
+        if self._corner:
+            base = self._mask_base[:, None]
+            side_a, side_b = self._side_a[key], self._side_b[key]
+            nxt = np.where(self._mask_flat[base + side_a], side_a,
+                           np.where(self._mask_flat[base + side_b], side_b, nxt))
+        collision = self.obstacle_mask[np.arange(n)[:, None], nxt]
+        success = self._is_goal[nxt]
+        reward = self._move_reward[key].copy()
+        reward[collision] = self.spec.rewards.obstacle
+        reward[success] = self.spec.rewards.goal
+        next_obs = np.repeat(self.obs[:, None, :], acts, axis=1)             # (N, 8, features)
+        k, agent = self._bits, self.spec.agent_bit
+        rows, cols = np.arange(n)[:, None], np.arange(acts)[None, :]
+        next_obs[rows, cols, k * self.cell[:, None] + agent] = 0
+        next_obs[rows, cols, k * nxt + agent] = 1
+        return next_obs, reward, collision | success
+
     # ------------------------------------------------------------------- step
     def step(self, actions) -> VectorStep:
         actions = np.asarray(actions)
