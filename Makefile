@@ -8,7 +8,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 # The ground first, the roof last: gridnav_bringup's `bringup` wrapper in .venv/bin must be the
 # one pip writes last (gridnav_sim keeps an old `bringup` that says where it went).
-PKGS   := gridnav_core gridnav_firebird gridnav_sim gridnav_perception gridnav_agent
+PKGS   := gridnav_core gridnav_firebird gridnav_sim gridnav_perception gridnav_agent gridnav_viz
 ROOF   := gridnav_bringup
 SETUPS := $(foreach p,$(PKGS) $(ROOF),src/$(p)/setup.py src/$(p)/package.xml)
 STAMP  := $(VENV)/.gridnav-installed

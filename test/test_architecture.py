@@ -20,6 +20,7 @@ ALLOWED = {
     "gridnav_perception": {"gridnav_core"},
     "gridnav_sim": {"gridnav_core", "gridnav_firebird"},   # the sim emulates the Firebird's firmware
     "gridnav_agent": {"gridnav_core", "gridnav_sim"},       # training runs on the simulator
+    "gridnav_viz": {"gridnav_core"},
     "gridnav_bringup": {"gridnav_core", "gridnav_sim", "gridnav_perception", "gridnav_agent", "gridnav_firebird"},
 }
 

@@ -1,0 +1,62 @@
+"""The Foxglove channels of the live view: topic, schema, what each shows (no ROS, no Foxglove import).
+
+A channel is named after the graph's topic it shows (``gridnav_core.interfaces``, under the
+node's namespace), so a person sees the names ``ros2 topic list`` gives; the grid state's
+picture is ``<grid_state>/image``. The node's Foxglove server (:mod:`gridnav_viz.foxglove_view`)
+and the layout (:mod:`gridnav_viz.layout`) both take them from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gridnav_core import interfaces as ifc
+
+#: JSON schemas of the JSON channels, so Foxglove offers their fields in message paths.
+_INT_OR_NULL = {"type": ["integer", "null"]}
+ACTION_SCHEMA = {"type": "object", "properties": {
+    "action": {"type": "integer", "description": "0..7 = N, NE, E, SE, S, SW, W, NW"},
+    "heading": {"type": "string"}, "heading_deg": {"type": "number", "description": "clockwise from north"}}}
+Q_SCHEMA = {"type": "object", "properties": {
+    "q": {"type": "array", "items": {"type": ["number", "null"]}, "description": "one per heading, N first"},
+    "headings": {"type": "array", "items": {"type": "string"}},
+    "greedy": {**_INT_OR_NULL, "description": "the heading of the largest Q-value"},
+    "action": {**_INT_OR_NULL, "description": "the last action sent"}}}
+EPISODE_SCHEMA = {"type": "object", "additionalProperties": True, "properties": {
+    "episode": {"type": "integer"}, "outcome": {"type": "string", "description": "success, collision or timeout"}}}
+STATUS_SCHEMA = {"type": "object", "properties": {
+    "status": {"type": "string", "description": "idle, moving, disconnected or estop"}}}
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    key: str
+    topic: str
+    schema: str         # a Foxglove schema name (foxglove.RawImage, ...) or "json"
+    what: str
+    json_schema: dict | None = None
+
+
+def channel_specs(namespace: str = "", camera: bool = True, jpeg: bool = False) -> dict[str, ChannelSpec]:
+    """The channels, by key; ``camera`` False leaves the camera out, ``jpeg`` sends it compressed."""
+    def topic(t: ifc.Topic, suffix: str = "") -> str:
+        return t.absolute(namespace) + suffix
+
+    specs = [
+        ChannelSpec("camera", topic(ifc.CAMERA_IMAGE), "foxglove.CompressedImage" if jpeg else "foxglove.RawImage",
+                    "the overhead camera, at most foxglove_image_hz frames a second"),
+        ChannelSpec("grid_image", topic(ifc.GRID_STATE, "/image"), "foxglove.RawImage",
+                    "the grid state as a picture: goal row yellow, obstacles green, the agent dark, "
+                    "its next heading red"),
+        ChannelSpec("pose", topic(ifc.ROBOT_POSE), "foxglove.PoseInFrame", "the robot's pose in frame 'arena' (m)"),
+        ChannelSpec("action", topic(ifc.ACTION), "json", "the heading the agent chose", ACTION_SCHEMA),
+        ChannelSpec("q_values", topic(ifc.Q_VALUES), "json", "the Q-values of the 8 headings", Q_SCHEMA),
+        ChannelSpec("path", topic(ifc.PATH), "foxglove.PosesInFrame", "the episode's path so far"),
+        ChannelSpec("scene", topic(ifc.MARKERS), "foxglove.SceneUpdate",
+                    "goal row, obstacles, robot, the way it faces and the heading it is about to take"),
+        ChannelSpec("agent_episode", topic(ifc.AGENT_EPISODE), "json", "each episode the agent saw end",
+                    EPISODE_SCHEMA),
+        ChannelSpec("sim_episode", topic(ifc.SIM_EPISODE), "json", "each episode the sim ended", EPISODE_SCHEMA),
+        ChannelSpec("status", topic(ifc.FIREBIRD_STATUS), "json", "the Firebird bridge's status", STATUS_SCHEMA),
+    ]
+    return {s.key: s for s in specs if camera or s.key != "camera"}

@@ -1,0 +1,28 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "gridnav_viz"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        # Each package installs its own config files (gridnav_core.config finds them there).
+        # arena.yaml (the cell size in metres) is gridnav_sim's too; viz must not need the sim.
+        ("share/" + PACKAGE + "/config", ["../../config/viz.yaml", "../../config/arena.yaml"]),
+    ],
+    # Dependencies are declared in package.xml (rosdep) and pinned in the
+    # repository's requirements.txt (pip); none are repeated here.
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="gridnav developers",
+    description="The live view: RViz topics (occupancy, path, markers in frame 'arena') and a Foxglove WebSocket server.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "viz = gridnav_viz.viz_node:main",
+        ],
+    },
+)
