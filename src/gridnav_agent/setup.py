@@ -24,6 +24,7 @@ setup(
             "trainer = gridnav_agent.trainer_node:main",
             "reproduce = gridnav_agent.reproduce:main",
             "agent = gridnav_agent.agent_node:main",
+            "evaluate = gridnav_agent.evaluate_cli:main",
             "transfer = gridnav_agent.moved:transfer",
         ],
     },

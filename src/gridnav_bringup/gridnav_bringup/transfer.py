@@ -377,6 +377,9 @@ def failure_table(results: dict) -> list[str]:
     return lines
 
 
+TRAJECTORY_PICTURES = 12   # test episodes drawn in trajectories.png, shared among the conditions
+
+
 def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float, argv, final: bool = True) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -433,6 +436,31 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
         lines += ["", f"Training stopped by `--max-minutes` before the end of the schedule: {', '.join(short)} "
                   "(the last row is the test block run after the last training episode)."]
     lines += ["", "![transfer](transfer.png)", ""]
+    # Trajectories of the last test block of each condition (its latest policy), failures first
+    # (up to half), each beside the planner's optimal path: what the robot's centre really did.
+    from gridnav_core.gridworld import GridSpec
+    from gridnav_sim.trajectories import contact_sheet, draw_record, pick_episodes, save_png
+
+    latest = {}
+    for name, res in results.items():
+        tests = [r for r in res["records"] if r["phase"] == "test" and r["episode"]]
+        if tests:
+            latest[name] = [r for r in tests if r["trained"] == tests[-1]["trained"]]
+    if latest:
+        spec = GridSpec.from_config()
+        tiles = []
+        for name, block in latest.items():   # as many of each condition's as fit
+            for i in pick_episodes([r["outcome"] for r in block], max(2, TRAJECTORY_PICTURES // len(latest))):
+                r = block[i]
+                trained = f" ({r['trained']} trained)" if r["trained"] else ""
+                tiles.append(draw_record(spec, r["episode"], title=f"{name}{trained}, ep. {r['episode']['episode']}",
+                                         legend=False))
+        save_png(out / "trajectories.png", contact_sheet(tiles, 4, title="Test episodes in the physical arena model",
+                                                          path_label="robot's centre", footprint=True))
+        lines += [f"Trajectories of {len(tiles)} test episodes, from the last test block of each condition (failures "
+                  "first, up to half; in brackets, the real training episodes before that block): the robot's centre "
+                  "at its start, at every motor command and at its end, beside the planner's optimal path.", "",
+                  "![trajectories](trajectories.png)", ""]
     (out / "transfer.md").write_text("\n".join(lines))
     if final:
         print("\n".join(lines))

@@ -1,0 +1,261 @@
+"""Evaluate a saved policy on held-out layouts, and draw its trajectories (the paper's Fig. 3).
+
+    ros2 run gridnav_agent evaluate --policy runs/fast/policy.pt
+        [--scenario dynamic-dynamic] [--obstacles random|N] [--episodes 1000] [--seed S]
+        [--layout-seed L] [--rows R --cols C] [--device cpu] [--json]
+        [--trajectories DIR [--pictures K]]
+
+Prints the accuracy, collision and timeout rates and the path-cost ratio, and for the random
+obstacle count the same per obstacle count. Scenario, obstacles and seeds default to what the
+policy was trained on (its metadata). Test layouts come from episode seed
+``seed + TEST_SEED_OFFSET`` (1 000 003), a stream training never draws from; with the default
+``--seed`` (the policy's training seed) the first of them are the very test episodes the
+trainer scored its evaluations on. ``--trajectories DIR`` writes pictures of K episodes (the first failures,
+up to half, and the first successes) and a contact sheet of them. Exit status: 0, or 2 with
+one line for a bad option, a missing or unreadable policy, or an arena the policy cannot serve.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+from gridnav_core import config as gconfig
+from gridnav_core.gridworld import SCENARIOS, GridSpec
+
+from .checkpoint import CheckpointError
+from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, summarize
+
+DEFAULT_PICTURES = 16
+SHEET_COLUMNS = 4
+
+
+class EvaluateError(Exception):
+    """Something the user asked for that cannot be done: one line, exit status 2."""
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="evaluate", description="Test a saved policy on layouts never used in "
+                                 "training; optionally draw its trajectories.")
+    ap.add_argument("--policy", required=True, help="the checkpoint (a run directory's policy.pt)")
+    ap.add_argument("--scenario", choices=SCENARIOS, help="default: the one the policy was trained on")
+    ap.add_argument("--obstacles", help="an obstacle count or 'random' (default: the policy's training column)")
+    ap.add_argument("--episodes", type=int, default=1000, help="test episodes (default 1000)")
+    ap.add_argument("--seed", type=int, help="test layouts come from episode seed SEED + %d "
+                    "(default: the policy's training seed)" % TEST_SEED_OFFSET)
+    ap.add_argument("--layout-seed", type=int, dest="layout_seed",
+                    help="what the fixed-* scenarios keep fixed (default: the policy's)")
+    ap.add_argument("--rows", type=int, help="another arena: rows (with --cols), at the paper's obstacle density")
+    ap.add_argument("--cols", type=int, help="another arena: columns (with --rows)")
+    ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    ap.add_argument("--trajectories", metavar="DIR", help="write trajectory pictures and a contact sheet here")
+    ap.add_argument("--pictures", type=int, metavar="K", help=f"episodes to draw (default {DEFAULT_PICTURES})")
+    # ros2 run may hand over --ros-args; this command takes no ROS arguments.
+    args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
+    if args.episodes < 1:
+        ap.error("--episodes must be at least 1")
+    if (args.rows is None) != (args.cols is None):
+        ap.error("--rows and --cols go together")
+    if args.pictures is not None and not args.trajectories:
+        ap.error("--pictures needs --trajectories DIR")
+    if args.pictures is not None and args.pictures < 1:
+        ap.error("--pictures must be at least 1")
+    if not (args.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", args.device)):
+        ap.error(f"--device must be cpu, cuda or cuda:N, got {args.device!r}")
+    return args
+
+
+def arena_for(args, metadata: dict) -> GridSpec:
+    """The arena to test on: the policy's own (its size and diagonal rule), or --rows x --cols of it."""
+    grid = metadata.get("grid") or {}
+    rule = grid.get("diagonal_past_obstacle")
+    try:
+        spec = GridSpec.from_config(**({"diagonal_past_obstacle": rule} if rule else {}))
+        rows = args.rows if args.rows is not None else int(grid.get("rows", spec.rows))
+        cols = args.cols if args.cols is not None else int(grid.get("cols", spec.cols))
+        if (rows, cols) != (spec.rows, spec.cols):
+            spec = spec.resized(rows, cols)   # at the configured arena's obstacle density and step share
+            spec.validate()
+    except gconfig.ConfigError as exc:
+        raise EvaluateError(f"cannot test on a {args.rows}x{args.cols} arena: {exc}") from None
+    return spec
+
+
+def for_arena(policy, path: str, device: str, spec: GridSpec):
+    """The policy, made to act on ``spec``'s arena; a CheckpointError (one line) if its network cannot."""
+    from .policy import grid_of, load_policy
+
+    grid = grid_of(policy.metadata)
+    if (grid.rows, grid.cols) == (spec.rows, spec.cols):
+        return policy
+    return load_policy(path, device, rows=spec.rows, cols=spec.cols)
+
+
+def metadata_int(meta: dict, key: str, default: int, option: str) -> int:
+    try:
+        return int(meta.get(key, default))
+    except (TypeError, ValueError):
+        raise EvaluateError(f"the policy's metadata has no usable {key} ({meta.get(key)!r}); pass {option}") from None
+
+
+def run(args) -> dict:
+    import torch
+
+    from .policy import load_policy
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise EvaluateError(f"--device {args.device} asked for but CUDA is not available here")
+    torch.set_num_threads(1)   # as the trainer: batches of 1000 states need no more, and the cores are shared
+    policy = load_policy(args.policy, args.device)
+    meta = policy.metadata
+    spec = arena_for(args, meta)
+    policy = for_arena(policy, args.policy, args.device, spec)
+    scenario = args.scenario or meta.get("scenario") or "dynamic-dynamic"
+    column = args.obstacles if args.obstacles is not None else meta.get("obstacles", "random")
+    try:
+        obstacles = spec.check_scenario(scenario, column)
+    except ValueError as exc:
+        raise EvaluateError(f"scenario {scenario}, obstacles {column}: {exc}") from None
+    seed = args.seed if args.seed is not None else metadata_int(meta, "seed", 0, "--seed")
+    layout_seed = (args.layout_seed if args.layout_seed is not None
+                   else metadata_int(meta, "layout_seed", seed, "--layout-seed"))
+    trained = meta.get("grid") or {}
+
+    def act(obs):
+        try:
+            return policy.act(obs)
+        except (ValueError, RuntimeError) as exc:   # a network that cannot take this arena's states after all
+            raise EvaluateError(f"{args.policy} (trained on a {trained.get('rows')}x{trained.get('cols')} arena) "
+                                f"cannot act on this {spec.rows}x{spec.cols} one: {str(exc).splitlines()[0]}") from None
+
+    episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes)
+    result = summarize(episodes)
+    report = {
+        "policy": str(args.policy),
+        "preset": meta.get("preset"), "episodes_trained": meta.get("episodes_trained"),
+        "trained_on": {"scenario": meta.get("scenario"), "obstacles": meta.get("obstacles"),
+                       "rows": trained.get("rows"), "cols": trained.get("cols"), "seed": meta.get("seed")},
+        "scenario": scenario, "obstacles": obstacles, "rows": spec.rows, "cols": spec.cols,
+        "max_steps": spec.max_steps, "random_obstacles": list(spec.random_obstacles),
+        "diagonal_past_obstacle": spec.diagonal_past_obstacle,
+        "seed": seed, "episode_seed": seed + TEST_SEED_OFFSET, "layout_seed": layout_seed,
+        **result.as_dict(),
+        "successes": int(episodes.success.sum()),
+        "by_obstacles": ({str(k): r.as_dict() for k, r in by_obstacle_count(episodes).items()}
+                         if obstacles == "random" else None),
+        "trajectories": None,
+    }
+    if args.trajectories:
+        report["trajectories"] = write_trajectories(episodes, Path(args.trajectories),
+                                                    args.pictures or DEFAULT_PICTURES, title_of(report))
+    return report
+
+
+def title_of(report: dict) -> str:
+    return (f"{report['preset']} policy ({report['episodes_trained']} training episodes), {report['scenario']}, "
+            f"obstacles {report['obstacles']}, {report['rows']}x{report['cols']} arena")
+
+
+def write_trajectories(episodes: Episodes, folder: Path, k: int, title: str) -> dict:
+    """Pictures of ``k`` episodes and their contact sheet; what was written."""
+    from gridnav_sim.trajectories import contact_sheet, draw_trajectory, optimal_cells, pick_episodes, save_png
+
+    chosen = pick_episodes(episodes.outcomes(), k)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        files, tiles = [], []
+        for i in chosen:
+            start, obstacles = episodes.layout(i)
+            outcome = episodes.outcome(i)
+            cells = episodes.path_cells(i)
+            bumps = sum(here == there for here, there in zip(cells, cells[1:]))   # a move into the wall stays put
+            visited = len(set(cells))
+            subtitle = (plural(episodes.moves[i], "move") + (f" ({bumps} into the wall)" if bumps else "")
+                        + (f" over {visited} cells" if visited < len(cells) - bumps else "")
+                        + f", cost {episodes.cost[i]:.2f} (optimal {episodes.optimal_cost[i]:.2f}), "
+                        + plural(len(obstacles), "obstacle"))
+            optimal = optimal_cells(episodes.spec, start, obstacles)
+            args = (episodes.spec, start, obstacles, episodes.path_points(i), optimal, outcome)
+            name = folder / f"episode_{i:04d}_{outcome}.png"
+            save_png(name, draw_trajectory(*args, title=f"episode {i}", subtitle=subtitle))
+            files.append(str(name))
+            tiles.append(draw_trajectory(*args, title=f"episode {i}", subtitle=subtitle, legend=False))
+        sheet = save_png(folder / "contact_sheet.png", contact_sheet(tiles, SHEET_COLUMNS, title=title))
+    except OSError as exc:
+        raise EvaluateError(f"cannot write trajectory pictures to {folder}: {exc.strerror or exc}") from None
+    return {"folder": str(folder), "episodes": chosen, "pictures": files, "contact_sheet": str(sheet)}
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def percent(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.1f}%"
+
+
+def ratio(x: float) -> str:
+    return "-" if x != x else f"{x:.3f}"
+
+
+def text_report(r: dict) -> str:
+    t = r["trained_on"]
+    lines = [f"policy {r['policy']}: preset {r['preset']}, {r['episodes_trained']} training episodes on "
+             f"{t['scenario']}, obstacles {t['obstacles']}, {t['rows']}x{t['cols']} arena",
+             f"test: {r['episodes']} episodes of {r['scenario']}, obstacles {r['obstacles']}, {r['rows']}x{r['cols']} "
+             f"arena (step limit {r['max_steps']}), episode seed {r['episode_seed']} = {r['seed']} + "
+             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}",
+             f"  accuracy         {percent(r['accuracy'])}",
+             f"  collision rate   {percent(r['collision_rate'])}",
+             f"  timeout rate     {percent(r['timeout_rate'])}",
+             f"  path-cost ratio  {ratio(r['path_cost_ratio'])}  (policy's cost / optimal, mean over "
+             f"{r['successes']} successes)"]
+    if r["by_obstacles"]:
+        lines += ["by obstacle count:",
+                  "  obstacles  episodes  accuracy  collision  timeout  path-cost ratio"]
+        for k, b in r["by_obstacles"].items():
+            lines.append(f"  {k:>9}  {b['episodes']:>8}  {percent(b['accuracy']):>8}  "
+                         f"{percent(b['collision_rate']):>9}  {percent(b['timeout_rate']):>7}  "
+                         f"{ratio(b['path_cost_ratio']):>15}")
+    if r["trajectories"]:
+        tr = r["trajectories"]
+        lines.append(f"trajectories: {len(tr['pictures'])} pictures and {tr['contact_sheet']} "
+                     f"(episodes {', '.join(map(str, tr['episodes']))})")
+    return "\n".join(lines)
+
+
+def json_safe(value):
+    """NaN (no successes: no path-cost ratio) as null, so the output is strict JSON."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        report = run(args)
+    except (EvaluateError, CheckpointError) as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("evaluate: interrupted", file=sys.stderr)
+        return 130
+    try:
+        print(json.dumps(json_safe(report)) if args.json else text_report(report), flush=True)
+    except BrokenPipeError:   # read by `head` or the like, which stopped reading
+        sys.stdout = None
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
