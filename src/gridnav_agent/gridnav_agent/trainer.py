@@ -91,15 +91,19 @@ class World:
 
     def __init__(self, spec: GridSpec, venv: VectorGridWorld, featurize):
         self.spec, self.venv, self.featurize = spec, venv, featurize
-        self.identity = isinstance(featurize, WholeState)
         self.obs = venv.reset()
 
     def inputs(self, obs: np.ndarray) -> np.ndarray:
         """The network's inputs for these states (0/1 values, kept as uint8 in the replay buffer)."""
-        if self.identity:
-            return obs
-        with torch.no_grad():
-            return self.featurize(torch.from_numpy(obs)).numpy()
+        return featurized(self.featurize, obs)
+
+
+def featurized(featurize, obs: np.ndarray) -> np.ndarray:
+    """``featurize`` applied to a batch of grid states, as an array."""
+    if isinstance(featurize, WholeState):
+        return obs
+    with torch.no_grad():
+        return featurize(torch.from_numpy(obs)).numpy()
 
 
 @dataclass
@@ -211,8 +215,8 @@ class Trainer:
                     next_obs.reshape(n * acts, -1), terminated.reshape(-1))
 
     def greedy(self, obs: np.ndarray, world: "World | None" = None) -> np.ndarray:
-        """Greedy actions for grid states of the main arena (or of ``world``'s)."""
-        return self.learner.greedy((world or self.worlds[0]).inputs(obs))
+        """Greedy actions for grid states of the main arena, the one tested (or of ``world``'s)."""
+        return self.learner.greedy(world.inputs(obs) if world else featurized(self.featurize, obs))
 
     def train_for(self, seconds: float = 0.25, on_eval: Callable[[dict], None] | None = None) -> Progress:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""
