@@ -1,21 +1,24 @@
-"""Loop latency between processes: camera frame to serial motor command, at 30 Hz.
+"""Loop latency: camera frame to serial motor command, at 30 Hz, with the nodes apart and composed.
 
     .venv/bin/python bench/loop_latency.py [--samples 300] [--sizes 640x512 320x256]
+        [--modes separate composed]
 
-The real perception, agent and Firebird bridge run as processes; this script is the
-camera and the robot. It publishes /camera/image_raw at 30 Hz and holds the slave end
-of a pseudo-terminal that the bridge writes its motor bytes to. While a move is under
-way its frames show no robot (perception publishes nothing for them); once the bridge
-reports the move done and the agent's state delay has passed, the robot appears. The
-first such frame is the one the agent acts on, so each sample is unambiguous: from
-the moment that frame is published to the moment the move's first motor byte is read
-from the pseudo-terminal. Writes docs/bench/loop_latency.md.
-Goal (issue 4): p95 at most 15 ms.
+The real perception, agent and Firebird bridge run; this script is the camera and the
+robot. It publishes /camera/image_raw at 30 Hz and holds the slave end of a
+pseudo-terminal that the bridge writes its motor bytes to. While a move is under way its
+frames show no robot (perception publishes nothing for them); once the bridge reports the
+move done and the agent's state delay has passed, the robot appears. The first such frame
+is the one the agent acts on, so each sample is unambiguous: from the moment that frame is
+sent to the moment the move's first motor byte is read from the pseudo-terminal.
+*separate*: perception and the agent are processes of their own; *composed*: they are
+nodes of this process, in the camera's executor (what the container runs). Writes
+docs/bench/loop_latency.md. Goal (issue 12): p95 at most 15 ms at 640x512.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import tempfile
 import threading
@@ -25,11 +28,13 @@ from pathlib import Path
 import fragment
 import numpy as np
 import rclpy
+import yaml
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Image
 
 from gridnav_bringup import supervise
-from gridnav_core import config, image as image_codec, interfaces as ifc
+from gridnav_core import composition, config, image as image_codec, interfaces as ifc
+from gridnav_core.container import known_nodes
 from gridnav_core.gridworld import GridSpec
 from gridnav_core.node import new_context
 from gridnav_sim.render import ArenaRenderer, RenderStyle
@@ -74,109 +79,159 @@ class SerialEnd:
             return next((t for t, b in self.bytes if t >= t0 and b in MOTION_BYTES), None)
 
 
-def run(size: tuple[int, int], samples: int, policy: Path, domain: int) -> dict:
+class BenchCamera:
+    """The camera: a 30 Hz timer in the executor that holds every node of this process.
+
+    While a move is under way its frames show no robot; once the move is done and the agent's
+    state delay has passed, the robot appears, and the first such frame starts a sample, which
+    ends at the move's first motor byte on the line. In the composed mode the frame goes to
+    perception as an array (gridnav_core.composition), as the sim and the camera node hand it
+    to a perception node of their own process.
+    """
+
+    def __init__(self, node, frames: dict, serial: SerialEnd, delay: float, composed: bool):
+        self.node, self.frames, self.serial, self.delay = node, frames, serial, delay
+        self.pub = node.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
+        self.topic = self.pub.topic_name
+        self.withdraw = composition.offer(self.topic) if composed else (lambda: None)
+        self.msgs = {k: image_codec.fill(Image(), v, "bgr8") for k, v in frames.items()}
+        self.done = {"count": None, "at": 0.0}
+        self.arrivals: list[float] = []   # /grid_state, for the hop breakdown
+        node.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, self._on_done, ifc.MOVE_DONE.sub_qos())
+        states = node.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name,
+                                          lambda m: self.arrivals.append(time.perf_counter()),
+                                          ifc.GRID_STATE.sub_qos())
+        if composed:   # the state goes to the agent as an array too: time it there (the subscription keeps
+            # perception publishing for readers outside the process, as it would for a viewer)
+            self.detach = composition.attach(states.topic_name, lambda *v: self.arrivals.append(time.perf_counter()))
+        self.lock = threading.Lock()
+        self.latencies: list[float] = []
+        self.hops: list[tuple[float, float]] = []
+        self.late = self.move = self.pair = 0
+        self.shown_at = None       # when the first robot frame of this move went out
+        self.seen_count = None
+        node.create_timer(1.0 / RATE, self._on_tick)
+
+    def _on_done(self, msg) -> None:
+        if msg.data != self.done["count"]:
+            self.done["count"], self.done["at"] = msg.data, time.perf_counter()
+
+    def _on_tick(self) -> None:
+        now = time.perf_counter()
+        if self.shown_at is not None:
+            t_byte = self.serial.first_motion_byte_after(self.shown_at)
+            if t_byte is not None:
+                t_state = next((t for t in self.arrivals if t >= self.shown_at), t_byte)
+                with self.lock:
+                    self.latencies.append(t_byte - self.shown_at)
+                    self.hops.append((t_state - self.shown_at, t_byte - t_state))
+                self.arrivals.clear()
+                self.shown_at = None
+                self.move += 1
+            elif now - self.shown_at > 1.0:       # the agent let that frame pass (an episode ended): reset
+                self.late += 1
+                self.shown_at, self.seen_count, self.pair = None, None, 1 - self.pair
+        ready = (self.done["count"] is not None and self.done["count"] != self.seen_count
+                 and now - self.done["at"] > self.delay + 0.04)
+        key = (self.pair, self.move % 2) if (ready or self.shown_at is not None) else "none"
+        starts = key != "none" and self.shown_at is None
+        if starts:
+            # The move this frame starts is done at the first /move_done count after this one
+            # (read now: with a short move, it can come before this reads the byte).
+            self.arrivals.clear()
+            self.shown_at, self.seen_count = time.perf_counter(), self.done["count"]
+        stamp = time.time_ns()
+        if composition.deliver(self.topic, self.frames[key], stamp) == 0 or composition.readers_elsewhere(
+                self.topic, self.pub.get_subscription_count()):
+            msg = self.msgs[key]
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            self.pub.publish(msg)
+
+
+def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool) -> dict:
     width, height = size
     spec = GridSpec.from_config()
     renderer = ArenaRenderer(spec, RenderStyle.from_config(width=width, height=height))
     # The robot steps between two cells, so every move looks like one. When an episode ends
-    # (the agent's step limit) the agent waits for the arena to be set up again: the script
+    # (the agent's step limit) the agent waits for the arena to be set up again: the camera
     # then moves the robot to a pair of cells far away, as a person resetting the arena would.
     pairs = [((4, 4), (4, 5)), ((1, 7), (1, 8))]
     frames = {"none": renderer.background([(2, 2)])[:, :, ::-1].copy()}
     for p, pair in enumerate(pairs):
         for i, cell in enumerate(pair):
             frames[p, i] = renderer.render_cell(cell, 0.0, [(2, 2)])[:, :, ::-1].copy()
-    msgs = {k: image_codec.fill(Image(), v, "bgr8") for k, v in frames.items()}
     serial = SerialEnd()
     env = supervise.ros_env(domain)
     delay = float(config.ros_parameters("agent_node.yaml", "agent")["state_delay"])
+    mode = "composed" if composed else "separate"
     logdir = os.environ.get("LOOP_LATENCY_LOGS")   # a folder to keep the nodes' output in, for diagnosis
-    logs = {name: (Path(logdir) if logdir else Path(tempfile.mkdtemp())) / f"{name}-{width}x{height}.log"
+    logs = {name: (Path(logdir) if logdir else Path(tempfile.mkdtemp())) / f"{name}-{width}x{height}-{mode}.log"
             for name in ("perception", "agent", "firebird_bridge")}
-    procs = [
-        supervise.Process([supervise.find_executable("perception"), "--ros-args", "-p", f"image_width:={width}",
-                           "-p", f"image_height:={height}",
-                           "-p", f"arena_corners:=[0.0,0.0,{width}.0,0.0,{width}.0,{height}.0,0.0,{height}.0]"],
-                          env=env, log_path=logs["perception"]),
-        supervise.Process([supervise.find_executable("agent"), "--ros-args", "-p", f"policy:={policy}"],
-                          env=env, log_path=logs["agent"]),
-        supervise.Process([supervise.find_executable("firebird_bridge"), "--ros-args", "-p", f"port:={serial.path}",
-                           "-p", "turn_time_per_45deg:=0.02", "-p", "drive_time_per_cell:=0.03",
-                           "-p", "pause_after_turn:=0.0", "-p", "min_turn_time:=0.0", "-p", "cmd_timeout:=30.0"],
-                          env=env, log_path=logs["firebird_bridge"]),
-    ]
-    ctx = new_context(domain)
+    perception_params = {"image_width": width, "image_height": height,
+                         "arena_corners": [0.0, 0.0, float(width), 0.0, float(width), float(height), 0.0, float(height)]}
+    agent_params = {"policy": str(policy)}
+    bridge = ["-p", f"port:={serial.path}", "-p", "turn_time_per_45deg:=0.02", "-p", "drive_time_per_cell:=0.03",
+              "-p", "pause_after_turn:=0.0", "-p", "min_turn_time:=0.0", "-p", "cmd_timeout:=30.0"]
+    procs = [supervise.Process([supervise.find_executable("firebird_bridge"), "--ros-args", *bridge],
+                               env=env, log_path=logs["firebird_bridge"])]
+    args: list[str] = []
+    if composed:
+        # Perception and the agent in this process, one executor with the camera: what
+        # `ros2 run gridnav_core container perception agent` runs.
+        params = Path(tempfile.mkdtemp()) / "params.yaml"
+        params.write_text(yaml.safe_dump({"perception": {"ros__parameters": perception_params},
+                                          "agent": {"ros__parameters": agent_params}}))
+        args = ["--ros-args", "--params-file", str(params)]
+    else:
+        def ros_args(values):
+            return [x for k, v in values.items() for x in ("-p", f"{k}:={json.dumps(v)}")]
+        procs += [supervise.Process([supervise.find_executable("perception"), "--ros-args", *ros_args(perception_params)],
+                                    env=env, log_path=logs["perception"]),
+                  supervise.Process([supervise.find_executable("agent"), "--ros-args", *ros_args(agent_params)],
+                                    env=env, log_path=logs["agent"])]
+    ctx = new_context(domain, args=args)
     node = rclpy.create_node("loop_latency_camera", context=ctx)
-    pub = node.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
-    done = {"count": None, "at": 0.0}
-
-    def on_done(msg):
-        if msg.data != done["count"]:
-            done["count"], done["at"] = msg.data, time.perf_counter()
-    node.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, on_done, ifc.MOVE_DONE.sub_qos())
-    arrivals = {"grid_state": [], "action": []}   # when this process heard each hop, for the breakdown
-    node.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name,
-                             lambda m: arrivals["grid_state"].append(time.perf_counter()), ifc.GRID_STATE.sub_qos())
-    node.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name,
-                             lambda m: arrivals["action"].append(time.perf_counter()), ifc.ACTION.sub_qos())
+    nodes = [node]
+    if composed:
+        nodes += [known_nodes()[name].load()(context=ctx) for name in ("perception", "agent")]
+    camera = BenchCamera(node, frames, serial, delay, composed)
     executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
+    for n in nodes:
+        executor.add_node(n)
+
     def spin():
         try:
             while ctx.ok():
                 executor.spin_once(0.01)
         except Exception:  # the context shut down under us at the end
             pass
-    threading.Thread(target=spin, daemon=True).start()
-
-    latencies, hops, late, move, pair = [], [], 0, 0, 0
-    shown_at = None           # when the first robot frame of this move was published
-    seen_count = None
-    next_tick = time.perf_counter()
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     deadline = time.perf_counter() + 60 + samples * 1.0
     try:
-        while len(latencies) < samples and time.perf_counter() < deadline:
-            now = time.perf_counter()
-            if shown_at is not None:
-                t_byte = serial.first_motion_byte_after(shown_at)
-                if t_byte is not None:
-                    latencies.append(t_byte - shown_at)
-                    t_state = next((t for t in arrivals["grid_state"] if t >= shown_at), t_byte)
-                    t_action = next((t for t in arrivals["action"] if t >= shown_at), t_byte)
-                    hops.append((t_state - shown_at, t_action - t_state, t_byte - t_action))
-                    shown_at = None
-                    move += 1
-                elif now - shown_at > 1.0:       # the agent let that frame pass (an episode ended): reset
-                    late += 1
-                    shown_at, seen_count, pair = None, None, 1 - pair
-            ready = (done["count"] is not None and done["count"] != seen_count
-                     and now - done["at"] > delay + 0.04)
-            key = (pair, move % 2) if (ready or shown_at is not None) else "none"
-            msg = msgs[key]
-            stamp = time.time()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1) * 1e9)
-            t_pub = time.perf_counter()
-            pub.publish(msg)
-            if key != "none" and shown_at is None:
-                # The move this frame starts is done at the first /move_done count after this one
-                # (read now: with a short move, it can come before the script reads the byte).
-                shown_at, seen_count = t_pub, done["count"]
-            next_tick += 1.0 / RATE
-            time.sleep(max(0.0, next_tick - time.perf_counter()))
+        while time.perf_counter() < deadline:
+            with camera.lock:
+                if len(camera.latencies) >= samples:
+                    break
+            time.sleep(0.05)
     finally:
         for p in procs:
             p.interrupt()
         for p in procs:
             p.stop(10.0)
             p.finish_output()
+        camera.withdraw()
         rclpy.try_shutdown(context=ctx)
+        spinner.join(5.0)
+    with camera.lock:
+        latencies, hops = list(camera.latencies), list(camera.hops)
     if len(latencies) <= 5:
-        raise SystemExit(f"loop_latency: only {len(latencies)} moves at {width}x{height} in the time allowed; "
-                         "the agent stopped acting (is its policy or tracker waiting on something?)")
+        raise SystemExit(f"loop_latency: only {len(latencies)} moves at {width}x{height} ({mode}) in the time "
+                         "allowed; the agent stopped acting (is its policy or tracker waiting on something?)")
     ms = np.array(latencies[5:]) * 1e3   # the first few include discovery and warm-up
     hop_ms = np.median(np.array(hops[5:]) * 1e3, axis=0)
-    return {"size": f"{width}x{height}", "samples": len(ms), "late": late, "hops": hop_ms.tolist(),
-            "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
+    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late,
+            "hops": hop_ms.tolist(), "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
             "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
 
@@ -184,33 +239,40 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--sizes", nargs="+", default=["640x512", "320x256"])
+    parser.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"])
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         policy = make_policy(Path(tmp))
         results = []
         domain = supervise.claim_domain().domain   # a tools' domain (not the tests'), held against other experiments
         for size in args.sizes:
-            w, h = (int(x) for x in size.split("x"))
-            res = run((w, h), args.samples, policy, domain)
-            results.append(res)
-            print(f"{res['size']}: {res['samples']} samples, median {res['median']:.1f} ms, p95 {res['p95']:.1f} ms, "
-                  f"p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
-                  + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
+            for mode in args.modes:
+                w, h = (int(x) for x in size.split("x"))
+                res = run((w, h), args.samples, policy, domain, composed=mode == "composed")
+                results.append(res)
+                print(f"{res['size']} {res['mode']}: {res['samples']} samples, median {res['median']:.1f} ms, "
+                      f"p95 {res['p95']:.1f} ms, p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
+                      + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
+    modes = " ".join(args.modes)
     lines = ["# Loop latency: camera frame to serial command", "",
-             f"Command: `.venv/bin/python bench/loop_latency.py --samples {args.samples} --sizes {' '.join(args.sizes)}`  ",
+             f"Command: `.venv/bin/python bench/loop_latency.py --samples {args.samples} --sizes {' '.join(args.sizes)}"
+             f" --modes {modes}`  ",
              fragment.machine("Fast DDS (rmw_fastrtps_cpp)"), "",
-             "Camera at 30 Hz (this script), perception, agent (infer mode) and Firebird bridge as separate "
-             "processes, the bridge writing to a pseudo-terminal; from a frame's publication to the first motor "
-             "byte read from the line.", "",
-             "| frame size | samples | median | p95 | p99 | max | median hops: frame to /grid_state, to /action, to byte |",
-             "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['size']} | {r['samples']} | {r['median']:.1f} ms | {r['p95']:.1f} ms | {r['p99']:.1f} ms | "
-              f"{r['max']:.1f} ms | {r['hops'][0]:.1f} / {r['hops'][1]:.1f} / {r['hops'][2]:.1f} ms |" for r in results]
-    first = results[0]
-    lines += ["", f"Goal: p95 at most {GOAL_P95_MS:.0f} ms. At {first['size']}: p95 {first['p95']:.1f} ms, "
-              f"{'met' if first['p95'] <= GOAL_P95_MS else 'NOT met'}."]
-    for r in results[1:]:
-        lines.append(f"At {r['size']}: p95 {r['p95']:.1f} ms, {'met' if r['p95'] <= GOAL_P95_MS else 'not met'}.")
+             "Camera at 30 Hz (this script), perception, agent (infer mode) and the Firebird bridge writing to a "
+             "pseudo-terminal; from a frame's publication to the first motor byte read from the line. "
+             "*separate*: perception and the agent are processes of their own (bringup's default), the frame "
+             "travels as a ROS message. *composed*: perception and the agent are nodes of the camera's process "
+             "with one executor (`ros2 run gridnav_core container perception agent`, `bringup --compose`), the "
+             "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both.",
+             "",
+             "| frame size | mode | samples | median | p95 | p99 | max | median hops: frame to grid state, to byte |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['size']} | {r['mode']} | {r['samples']} | {r['median']:.1f} ms | {r['p95']:.1f} ms | "
+              f"{r['p99']:.1f} ms | {r['max']:.1f} ms | {r['hops'][0]:.1f} / {r['hops'][1]:.1f} ms |" for r in results]
+    lines += ["", f"Goal: p95 at most {GOAL_P95_MS:.0f} ms at 640x512 and 30 Hz."]
+    for r in results:
+        lines.append(f"- {r['size']}, {r['mode']}: p95 {r['p95']:.1f} ms, "
+                     f"{'met' if r['p95'] <= GOAL_P95_MS else 'NOT met'}.")
     fragment.write("loop_latency.md", lines)
     return 0
 

@@ -27,5 +27,9 @@ setup(
             "evaluate = gridnav_agent.evaluate_cli:main",
             "transfer = gridnav_agent.moved:transfer",
         ],
+        # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
+        "gridnav.nodes": [
+            "agent = gridnav_agent.agent_node:AgentNode",
+        ],
     },
 )

@@ -15,6 +15,11 @@ setup(
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.
     install_requires=["setuptools"],
+    entry_points={
+        "console_scripts": [
+            "container = gridnav_core.container:main",
+        ],
+    },
     zip_safe=True,
     maintainer="gridnav developers",
     description="The contract every gridnav node shares (the grid world and its /grid_state encoding, every topic, service and QoS) and the node plumbing, config loading and image conversion they use.",

@@ -23,5 +23,9 @@ setup(
         "console_scripts": [
             "firebird_bridge = gridnav_firebird.bridge_node:main",
         ],
+        # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
+        "gridnav.nodes": [
+            "firebird_bridge = gridnav_firebird.bridge_node:FirebirdBridge",
+        ],
     },
 )

@@ -23,5 +23,9 @@ setup(
         "console_scripts": [
             "perception = gridnav_perception.perception_node:main",
         ],
+        # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
+        "gridnav.nodes": [
+            "perception = gridnav_perception.perception_node:PerceptionNode",
+        ],
     },
 )

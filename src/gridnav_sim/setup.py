@@ -25,5 +25,9 @@ setup(
             "sim = gridnav_sim.sim_node:main",
             "bringup = gridnav_sim.moved:bringup",
         ],
+        # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
+        "gridnav.nodes": [
+            "sim = gridnav_sim.sim_node:SimNode",
+        ],
     },
 )

@@ -24,5 +24,9 @@ setup(
         "console_scripts": [
             "viz = gridnav_viz.viz_node:main",
         ],
+        # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
+        "gridnav.nodes": [
+            "viz = gridnav_viz.viz_node:VizNode",
+        ],
     },
 )

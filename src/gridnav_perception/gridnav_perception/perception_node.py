@@ -14,6 +14,7 @@ messages.
 from __future__ import annotations
 
 import math
+import time
 
 import cv2
 from geometry_msgs.msg import Pose2D
@@ -21,7 +22,9 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Image
 
-from gridnav_core import image, interfaces as ifc
+import numpy as np
+
+from gridnav_core import composition, image, interfaces as ifc
 from gridnav_core.image import ImageError
 from gridnav_core.node import LogThrottle, declare_parameters, require, run, throttled
 
@@ -58,16 +61,34 @@ class PerceptionNode(Node):
         images = self.create_subscription(Image, ifc.CAMERA_IMAGE.name, self._on_image, ifc.CAMERA_IMAGE.sub_qos(),
                                           qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.image_topic = images.topic_name
+        # In a composed process (a container with the camera or the sim), the frame comes as an
+        # array and the grid state goes to the agent as one: no trip through DDS for either.
+        self._detach = composition.attach(self.image_topic, self._on_frame)
+        self.state_topic = self.pub_state.topic_name
+        self._withdraw = composition.offer(self.state_topic)
         cfg = self.extractor.config
         self.get_logger().info(
             f"perception: {self.image_topic} ({cfg.image_width}x{cfg.image_height}, arena corners "
             f"{[round(v, 1) for v in cfg.arena_corners]}) -> {self.pub_state.topic_name} ({spec.rows}x{spec.cols}x"
             f"{spec.bits_per_cell}), {self.pub_pose.topic_name}")
 
+    def destroy_node(self):
+        self._detach()
+        self._withdraw()
+        return super().destroy_node()
+
     def _on_image(self, msg: Image) -> None:
+        if composition.offered(self.image_topic):
+            return   # a node of this process hands the same frames over as arrays (_on_frame)
+        self._read(msg)
+
+    def _on_frame(self, bgr: np.ndarray, stamp_ns: int) -> None:
+        self._read(bgr)
+
+    def _read(self, frame: "Image | np.ndarray") -> None:
         self.frames += 1
         try:
-            detection = self.extractor.extract(image.to_bgr(msg))
+            detection = self.extractor.extract(frame if isinstance(frame, np.ndarray) else image.to_bgr(frame))
         except ValueError as exc:  # ImageError (malformed message) or a frame that does not fit the calibration
             kind = exc.kind if isinstance(exc, ImageError) else "calibration"
             self.rejected += 1
@@ -83,6 +104,12 @@ class PerceptionNode(Node):
         pose = detection.pose
         self.pub_pose.publish(Pose2D(x=pose.x, y=pose.y, theta=pose.heading))
         spec = self.extractor.spec
+        try:
+            composition.deliver(self.state_topic, detection.state, time.time_ns())
+        except Exception as exc:   # noqa: BLE001 - a node of this process failed on the state; this one goes on
+            throttled(self, self.throttle, "consumer", f"a node of this process failed on {self.state_topic}: "
+                      f"{type(exc).__name__}: {exc}", error=True)
+        # Published in every case (it is small): readers in other processes, and viewers.
         self.pub_state.publish(ifc.state_message(detection.state, spec.rows, spec.cols, spec.bits_per_cell))
         self.published += 1
 

@@ -40,7 +40,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String, UInt32
 
-from gridnav_core import image, interfaces as ifc
+from gridnav_core import composition, image, interfaces as ifc
 from gridnav_core.gridworld import GridSpec
 from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, require, run, throttled
 from gridnav_firebird.emulator import FirmwareEmulator
@@ -168,6 +168,9 @@ class SimNode(Node):
         self.orphan_grace_s = 1.0 if p.mode == "serial" else 0.0
 
         self.pub_image = self.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
+        # A perception node of this process (a container) takes the frame as an array, not a message.
+        self.image_topic = self.pub_image.topic_name
+        self._withdraw_frames = composition.offer(self.image_topic)
         self.pub_pose = self.create_publisher(Pose2D, ifc.SIM_POSE.name, ifc.SIM_POSE.pub_qos())
         self.pub_state = self.create_publisher(ifc.SIM_GRID_STATE.msg_type, ifc.SIM_GRID_STATE.name,
                                                ifc.SIM_GRID_STATE.pub_qos())
@@ -268,11 +271,20 @@ class SimNode(Node):
         dt = (now - self._last_frame) * self.scale
         self._last_frame = now
         frame = self.camera.apply(frame, dt, marker_discs(self.renderer, *pose), self.renderer.style.robot_body_rgb)
-        msg = Image()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "arena_camera"
-        image.fill(msg, cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), "bgr8")
-        self.pub_image.publish(msg)
+        bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
+        stamp = self.get_clock().now()
+        try:
+            handed = composition.deliver(self.image_topic, bgr, stamp.nanoseconds)
+        except Exception as exc:   # noqa: BLE001 - a node of this process failed on the frame; the sim goes on
+            handed = 1
+            self.get_logger().error(f"a node of this process failed on {self.image_topic}: {type(exc).__name__}: "
+                                    f"{exc}", throttle_duration_sec=5.0)
+        if not handed or composition.readers_elsewhere(self.image_topic, self.pub_image.get_subscription_count()):
+            msg = Image()
+            msg.header.stamp = stamp.to_msg()
+            msg.header.frame_id = "arena_camera"
+            image.fill(msg, bgr, "bgr8")
+            self.pub_image.publish(msg)
         theta = math.remainder(pose.heading, 2 * math.pi)   # (-pi, pi], like perception's
         self.pub_pose.publish(Pose2D(x=float(pose.x), y=float(pose.y), theta=float(theta)))
         spec = self.spec
@@ -281,6 +293,7 @@ class SimNode(Node):
     # ------------------------------------------------------------ shutdown
     def close(self) -> None:
         """Close the pseudo-terminal (the bridge sees the cable pulled); gridnav_core.node.run calls this."""
+        self._withdraw_frames()
         if self._closed:
             return
         self._closed = True
