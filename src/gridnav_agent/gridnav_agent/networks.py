@@ -150,7 +150,8 @@ class WholeState(Featurizer):
 
 
 class AgentWindow(Featurizer):
-    """A ``win_rows`` x ``win_cols`` window of the grid centred on the agent, whatever the arena.
+    """A ``win_rows`` x ``win_cols`` window of the grid on the agent, whatever the arena: centred,
+    or ``rows_behind`` rows south of it and the rest ahead.
 
     Three planes: obstacles, the goal line, and ones where the window lies inside the arena
     (cells outside it read 0 in all three: the wall). An obstacle one cell ahead is the same
@@ -158,15 +159,18 @@ class AgentWindow(Featurizer):
     is unseen, so a big arena's far end is learned as "goal not in view yet".
     """
 
-    def __init__(self, spec: GridSpec, win_rows: int, win_cols: int):
+    def __init__(self, spec: GridSpec, win_rows: int, win_cols: int, rows_behind: int = -1):
         super().__init__()
         self.rows, self.cols, self.bits = spec.rows, spec.cols, spec.bits_per_cell
         self.goal_bit, self.obstacle_bit, self.agent_bit = spec.goal_bit, spec.obstacle_bit, spec.agent_bit
         self.win_rows, self.win_cols = win_rows, win_cols
-        self.half_r, self.half_c = win_rows // 2, win_cols // 2
+        # The goal is always north: a window may look further ahead than behind.
+        self.behind = win_rows // 2 if rows_behind < 0 else rows_behind
+        self.ahead = win_rows - 1 - self.behind
+        self.half_c = win_cols // 2
         self.n_inputs = 3 * win_rows * win_cols
-        # The grid padded by half a window on every side; window cell (i, j) of an agent at
-        # (r, c) is padded cell (r + i, c + j).
+        # The grid padded by the window's reach on every side; window cell (i, j) of an agent
+        # at (r, c) is padded cell (r + i, c + j).
         self.pad_cols = self.cols + 2 * self.half_c
         window = torch.arange(win_rows)[:, None] * self.pad_cols + torch.arange(win_cols)
         self.register_buffer("window", window.flatten(), persistent=False)
@@ -176,7 +180,7 @@ class AgentWindow(Featurizer):
         grid = obs.view(n, R, C, self.bits)
         planes = torch.stack([grid[..., self.obstacle_bit], grid[..., self.goal_bit], torch.ones_like(grid[..., 0])],
                              dim=1)
-        padded = nn.functional.pad(planes, (self.half_c, self.half_c, self.half_r, self.half_r)).flatten(2)
+        padded = nn.functional.pad(planes, (self.half_c, self.half_c, self.ahead, self.behind)).flatten(2)
         agent = grid[..., self.agent_bit].flatten(1).argmax(dim=1)
         index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window[None, :]
         return padded.gather(2, index[:, None, :].expand(n, 3, -1)).flatten(1)
@@ -185,7 +189,7 @@ class AgentWindow(Featurizer):
 def build_featurizer(net: NetworkSpec, spec: GridSpec) -> Featurizer:
     """What turns ``spec``'s grid states into the inputs of a :class:`NetworkSpec`'s network."""
     if net.type == "ego_window":
-        return AgentWindow(spec, *net.window)
+        return AgentWindow(spec, *net.window, rows_behind=net.rows_behind)
     return WholeState(spec)
 
 

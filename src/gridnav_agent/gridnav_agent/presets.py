@@ -33,13 +33,14 @@ class NetworkSpec:
     channels: int = 0                  #: grid_conv: channels per layer
     layers: int = 0                    #: grid_conv: convolution layers
     kernel: int = 3                    #: grid_conv: kernel size
-    window: tuple[int, int] = (0, 0)   #: ego_window: rows and columns of the window on the agent (odd)
+    window: tuple[int, int] = (0, 0)   #: ego_window: rows and columns of the window on the agent (columns odd)
+    rows_behind: int = -1              #: ego_window: window rows south of the agent (-1: centred, rows odd)
     known_costs: bool = False          #: ego_window: Q = learned - each move's own length (known, not learned)
 
     # The keys each type takes, in the YAML and in a checkpoint's metadata.
     KEYS = {"mlp": ("hidden", "dropout", "dueling"), "ego_mlp": ("hidden", "dueling"),
             "grid_conv": ("channels", "layers", "kernel"),
-            "ego_window": ("window", "hidden", "dueling", "known_costs")}
+            "ego_window": ("window", "rows_behind", "hidden", "dueling", "known_costs")}
 
     @property
     def any_arena(self) -> bool:
@@ -64,6 +65,7 @@ class NetworkSpec:
                        channels=int(values.get("channels", 0)), layers=int(values.get("layers", 0)),
                        kernel=int(values.get("kernel", 3)),
                        window=tuple(int(v) for v in values.get("window", (0, 0))),
+                       rows_behind=int(values.get("rows_behind", -1)),
                        known_costs=_bool(values.get("known_costs", False), where))
         except (TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: {exc}") from None
@@ -77,10 +79,16 @@ class NetworkSpec:
             raise config.ConfigError(f"{where}: dropout must be in [0, 1), got {self.dropout}")
         if self.type == "grid_conv" and (self.channels < 1 or self.layers < 1 or self.kernel < 1 or self.kernel % 2 == 0):
             raise config.ConfigError(f"{where}: grid_conv needs channels >= 1, layers >= 1 and an odd kernel")
-        if self.type == "ego_window" and (len(self.window) != 2 or min(self.window) < 1
-                                          or any(w % 2 == 0 for w in self.window) or max(self.window) > 99):
-            raise config.ConfigError(f"{where}: ego_window needs window: [rows, cols], both odd, 1..99, "
-                                     f"got {list(self.window)}")
+        if self.type == "ego_window":
+            if len(self.window) != 2 or min(self.window) < 1 or max(self.window) > 99 or self.window[1] % 2 == 0:
+                raise config.ConfigError(f"{where}: ego_window needs window: [rows, cols] of 1..99, cols odd, "
+                                         f"got {list(self.window)}")
+            if self.rows_behind == -1 and self.window[0] % 2 == 0:
+                raise config.ConfigError(f"{where}: a centred window needs an odd number of rows, got "
+                                         f"{self.window[0]} (or set rows_behind)")
+            if not -1 <= self.rows_behind < self.window[0]:
+                raise config.ConfigError(f"{where}: rows_behind must be -1 (centred) or 0..{self.window[0] - 1}, "
+                                         f"got {self.rows_behind}")
 
     def to_dict(self) -> dict[str, Any]:
         """The YAML form: the type and the keys it takes."""
@@ -103,6 +111,14 @@ class Epsilon:
     def decay_over(self, budget: int) -> float:
         """Episodes over which ε falls, for a training budget of ``budget`` episodes."""
         return float(self.decay_episodes) if self.decay_episodes else self.decay_fraction * budget
+
+
+def _later_updates(value, where: str) -> tuple[int, float]:
+    if value is None:
+        return (0, -1.0)
+    if not isinstance(value, Mapping) or set(value) != {"after_episodes", "updates_per_step"}:
+        raise config.ConfigError(f"{where}: later_updates takes after_episodes and updates_per_step, got {value!r}")
+    return (_int(value["after_episodes"], where), float(value["updates_per_step"]))
 
 
 @dataclass(frozen=True)
@@ -129,6 +145,9 @@ class Preset:
     target_tau: float = 0.0            #: > 0: Polyak-averaged target network (replaces the sync every target_update)
     mirror: bool = False               #: also learn each transition mirrored left to right (the world's symmetry)
     all_actions: bool = False          #: learn all 8 moves of each visited state, from the simulator's rules (its model)
+    #: (episodes, gradient steps per transition): from that many training episodes on, learn at
+    #: that rate instead (a policy that is already good needs fewer updates); (0, -1): never
+    later_updates: tuple[int, float] = (0, -1.0)
 
     @classmethod
     def from_mapping(cls, name: str, data: Mapping[str, Any]) -> "Preset":
@@ -155,7 +174,8 @@ class Preset:
                 fused_adam=_bool(data.get("fused_adam", False), where),
                 target_tau=float(data.get("target_tau", 0.0)),
                 mirror=_bool(data.get("mirror", False), where),
-                all_actions=_bool(data.get("all_actions", False), where))
+                all_actions=_bool(data.get("all_actions", False), where),
+                later_updates=_later_updates(data.get("later_updates"), where))
         except (KeyError, TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: bad or missing {exc}") from None
         preset.validate()
@@ -175,6 +195,8 @@ class Preset:
             (self.n_envs >= 1, f"n_envs must be at least 1, got {self.n_envs}"),
             (self.updates_per_step >= 0, f"updates_per_step must be 0 or more, got {self.updates_per_step}"),
             (self.grad_clip >= 0, f"grad_clip must be 0 or more, got {self.grad_clip}"),
+            (self.later_updates[0] >= 0 and (self.later_updates[1] >= 0 or self.later_updates == (0, -1.0)),
+             f"later_updates needs after_episodes and updates_per_step of 0 or more, got {self.later_updates}"),
             (0 <= self.target_tau <= 1, f"target_tau must be in [0, 1], got {self.target_tau}"),
             (0 <= self.epsilon.end <= self.epsilon.start <= 1, f"epsilon needs 0 <= end <= start <= 1, got {self.epsilon}"),
             (0 <= self.epsilon.decay_fraction <= 1, f"epsilon decay_fraction must be in [0, 1], got "
@@ -196,7 +218,15 @@ class Preset:
         """Everything but the network, in the YAML form (a checkpoint's ``config`` metadata)."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "network")}
         out["epsilon"] = {k: v for k, v in dataclasses.asdict(self.epsilon).items() if v or k in ("start", "end")}
+        after, rate = out.pop("later_updates")
+        if rate >= 0:
+            out["later_updates"] = {"after_episodes": after, "updates_per_step": rate}
         return out
+
+    def updates_per_step_at(self, episodes: int) -> float:
+        """Gradient steps per transition once ``episodes`` training episodes are behind."""
+        after, rate = self.later_updates
+        return rate if rate >= 0 and episodes >= after else self.updates_per_step
 
 
 def preset_names() -> list[str]:

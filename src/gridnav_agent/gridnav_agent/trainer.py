@@ -222,7 +222,7 @@ class Trainer:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""
         start = tick = time.perf_counter()  # tick: since when training time is being counted
         p = self.preset
-        batch, starts, ratio = p.batch_size, p.learning_starts, p.updates_per_step
+        batch, starts = p.batch_size, p.learning_starts
         if self._milestone_due():   # the evaluation before any training (episode 0)
             self._wall += time.perf_counter() - tick
             self._run_milestone(on_eval)
@@ -248,7 +248,7 @@ class Trainer:
                 self.steps += self.n_envs
                 self.episodes += len(res.done_index)
             if len(self.buffer) >= starts:
-                self._update_credit += ratio * self.n_envs * len(self.worlds)
+                self._update_credit += p.updates_per_step_at(self.episodes) * self.n_envs * len(self.worlds)
                 while self._update_credit >= 1.0:
                     self.losses.append(self.learner.update(self.buffer.sample(batch)))
                     self._update_credit -= 1.0
@@ -264,6 +264,12 @@ class Trainer:
                 tick = time.perf_counter()
         self._wall += time.perf_counter() - tick
         return self.progress()
+
+    def thin_milestones(self, keep: Callable[[int], bool]) -> None:
+        """Drop the evaluations still ahead that ``keep`` refuses (the run's last one stays): a
+        benchmark's evaluation grid coarsens once a level is reached."""
+        done, ahead = self.milestones[:self._milestone_index], self.milestones[self._milestone_index:]
+        self.milestones = done + [m for m in ahead if keep(m) or m == self.run.episodes]
 
     def _milestone_due(self) -> bool:
         return self._milestone_index < len(self.milestones) and self.episodes >= self.milestones[self._milestone_index]

@@ -42,7 +42,19 @@ DESCRIPTIONS = {
     "tensorboard": "write TensorBoard events",
     "progress_interval": "seconds between progress messages",
     "diagonal_past_obstacle": "grid-world rule for diagonals beside obstacles: pass | collide ('' = gridnav.yaml's)",
+    "train_sizes": "arenas to train on, as 'RxC,RxC,...' ('' = gridnav.yaml's arena only)",
 }
+
+
+def parse_sizes(text: str) -> tuple[tuple[int, int], ...]:
+    """'6x8, 8x10' -> ((6, 8), (8, 10)); ParameterError naming what is wrong."""
+    sizes = []
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        rows, sep, cols = item.lower().partition("x")
+        if not (sep and rows.strip().isdigit() and cols.strip().isdigit()):
+            raise plumbing.ParameterError(f"train_sizes: {item!r} is not ROWSxCOLS (like 8x10)")
+        sizes.append((int(rows), int(cols)))
+    return tuple(sizes)
 
 
 class TrainerNode(Node):
@@ -62,7 +74,7 @@ class TrainerNode(Node):
                           seed=p.seed, layout_seed=p.layout_seed, device=p.device, threads=p.threads,
                           test_episodes=p.test_episodes, eval_every=p.eval_every, run_dir=p.run_dir,
                           resume=resume, tensorboard=p.tensorboard, diagonal_past_obstacle=p.diagonal_past_obstacle,
-                          checkpoint_every_s=p.checkpoint_every_s)
+                          checkpoint_every_s=p.checkpoint_every_s, train_sizes=parse_sizes(p.train_sizes))
         try:
             self.trainer = Trainer(run)
         except (ValueError, CheckpointError) as exc:
