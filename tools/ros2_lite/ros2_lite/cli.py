@@ -1,6 +1,7 @@
 """``ros2``: a few verbs of the ROS 2 command line, for machines without ros2cli.
 
-Supported: ``ros2 run``, ``ros2 topic list|echo|hz``, ``ros2 node list``.
+Supported: ``ros2 run``, ``ros2 topic list|echo|hz``, ``ros2 node list``,
+``ros2 bag record|play|info``, ``ros2 service call|list``, ``ros2 param list|get|set|dump``.
 
 It never stands in front of a real ROS 2 install: before anything else,
 :func:`find_real_ros2` looks for another ``ros2`` executable on ``PATH``
@@ -19,7 +20,7 @@ import sys
 
 from ros2_lite.errors import CliError
 
-VERBS = ("run", "topic", "node")
+VERBS = ("run", "topic", "node", "bag", "service", "param")
 MARKER = b"ros2_lite"          # in every wrapper script pip writes for this shim
 _DEFERRED = "_ROS2_LITE_DEFERRED"  # set on the way to a real ros2, so two shims never bounce
 
@@ -32,6 +33,15 @@ A minimal ros2 (ros2_lite); the real ros2cli is not installed here.
                   [-l N | -f] [--qos-reliability R] [--qos-durability D] [--qos-depth N]
   ros2 topic hz <topic> [--window N]
   ros2 node list [-a] [-c]
+  ros2 bag record [-o DIR] [-a | TOPIC...] [--max-bag-size BYTES] [--compression zstd|lz4|none]
+  ros2 bag play DIR [--rate K] [--topics T...] [--loop]
+  ros2 bag info DIR
+  ros2 service call SERVICE TYPE [VALUES]      (VALUES as YAML, e.g. "{data: true}")
+  ros2 service list [-t]
+  ros2 param list [NODE]
+  ros2 param get NODE NAME
+  ros2 param set NODE NAME VALUE
+  ros2 param dump NODE
 Each takes -h. Install ros2cli (ROS 2 Jazzy) for everything else; this
 command then defers to it.
 """
@@ -89,6 +99,15 @@ def dispatch(argv: list[str]) -> int:
     if verb == "node":
         from ros2_lite import node
         return node.main(rest)
+    if verb == "bag":
+        from ros2_lite import bag
+        return bag.main(rest)
+    if verb == "service":
+        from ros2_lite import service
+        return service.main(rest)
+    if verb == "param":
+        from ros2_lite import param
+        return param.main(rest)
     kind = "option" if verb.startswith("-") else "verb"
     raise CliError(f"{kind} '{verb}' is not supported by this minimal ros2 (ros2_lite); supported verbs: "
                    f"{', '.join(VERBS)} (see ros2 -h). Install ros2cli for the others.", usage=True)
@@ -115,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{_command_name(argv)}: error: {exc}", file=sys.stderr)
         return exc.status
     except KeyboardInterrupt:
-        # Ctrl-C is how echo and hz are meant to end: no traceback, status 0.
+        # Ctrl-C is how echo, hz and play are meant to end: no traceback, status 0.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         return 0
     except BrokenPipeError:

@@ -88,20 +88,25 @@ class Session:
                 return types
             if not told and time.monotonic() - start > 1.0:
                 what = "a publisher on" if types else "topic"
-                print(f"waiting for {what} {topic} (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}); "
+                print(f"waiting for {what} {topic} (ROS_DOMAIN_ID={domain_id()}); "
                       f"Ctrl-C to stop", file=sys.stderr, flush=True)
                 told = True
             time.sleep(0.05)  # the graph fills in from DDS threads; nothing to spin
+
+
+def domain_id() -> str:
+    """The ROS domain this process is on, for messages about waiting."""
+    return os.environ.get("ROS_DOMAIN_ID", "0")
 
 
 def join_name(namespace: str, name: str) -> str:
     return ("" if namespace == "/" else namespace.rstrip("/")) + "/" + name
 
 
-def resolve_topic(name: str) -> str:
+def resolve_topic(name: str, what: str = "topic") -> str:
     """Relative names resolve against the root namespace, as for a node in ``/``."""
     if not name or name == "/":
-        raise CliError(f"'{name}' is not a topic name", usage=True)
+        raise CliError(f"'{name}' is not a {what} name", usage=True)
     name = name.rstrip("/")
     return name if name.startswith("/") else "/" + name
 
@@ -115,23 +120,26 @@ def is_hidden(name: str) -> bool:
 _TYPE_NAME = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)/(?:(msg|srv|action)/)?([A-Za-z_][A-Za-z0-9_]*)")
 
 
-def import_type(type_name: str):
-    """The Python class of ``pkg/msg/Type`` (``pkg/Type`` is accepted too)."""
+def import_type(type_name: str, default_kind: str = "msg"):
+    """The Python class of ``pkg/msg/Type`` (``pkg/Type`` is accepted too, as ``pkg/<default_kind>/Type``)."""
     match = _TYPE_NAME.fullmatch(type_name)
     if not match:
-        raise CliError(f"'{type_name}' is not a message type name (expected package/msg/Type, "
-                       "e.g. std_msgs/msg/String)", usage=True)
-    package, kind, name = match.group(1), match.group(2) or "msg", match.group(3)
+        example = "std_srvs/srv/SetBool" if default_kind == "srv" else "std_msgs/msg/String"
+        what = "service" if default_kind == "srv" else "message"
+        raise CliError(f"'{type_name}' is not a {what} type name (expected package/{default_kind}/Type, "
+                       f"e.g. {example})", usage=True)
+    package, kind, name = match.group(1), match.group(2) or default_kind, match.group(3)
+    what = {"msg": "message", "srv": "service", "action": "action"}[kind]
     try:
         module = importlib.import_module(f"{package}.{kind}")
     except ImportError as exc:
-        raise CliError(f"message type {type_name}: cannot import {package}.{kind} in {sys.executable} "
+        raise CliError(f"{what} type {type_name}: cannot import {package}.{kind} in {sys.executable} "
                        f"({exc}); is the interface package installed?") from None
     try:
         return getattr(module, name)
     except AttributeError:
         known = sorted(n for n in dir(module) if n[:1].isupper())
-        raise CliError(f"message type {type_name}: {package}.{kind} has no {name!r}; "
+        raise CliError(f"{what} type {type_name}: {package}.{kind} has no {name!r}; "
                        f"it has: {', '.join(known)}") from None
 
 
