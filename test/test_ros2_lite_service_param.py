@@ -16,8 +16,7 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import SetBool
 
 from gridnav_core import interfaces as ifc
-from gridnav_core.node import new_context
-from launch_harness import NodeProcess, executable, ros_env, unique_domain_id
+from launch_harness import NodeProcess, executable, ros_env
 
 pytest.importorskip("ros2_lite", reason="ros2_lite is not installed (a real ros2cli is, see docs/ros2_cli.md)")
 from ros2_lite import values  # noqa: E402
@@ -197,17 +196,15 @@ def test_param_verbs_and_reset_against_the_sim(domain_id, tmp_path):
     finally:
         sim.stop()
 
-    # The dump is a parameter file rcl reads: a node given it gets the values.
+    # The dump is a parameter file the node itself takes back: a sim started from it has the values.
     params_file = tmp_path / "sim.yaml"
     params_file.write_text(dump)
-    context = new_context(unique_domain_id(), args=["--ros-args", "--params-file", str(params_file)])
+    again = NodeProcess("sim", "--ros-args", "--params-file", str(params_file), domain_id=domain_id)
     try:
-        import rclpy
-        node = rclpy.create_node("sim", context=context, automatically_declare_parameters_from_overrides=True)
-        assert node.get_parameter("camera_rate").value == 7.5 and node.get_parameter("mode").value == "direct"
-        node.destroy_node()
+        assert ok(ros2(domain_id, "param", "get", "/sim", "camera_rate")) == "Double value is: 7.5\n"
+        assert ok(ros2(domain_id, "param", "get", "/sim", "mode", "--hide-type")) == "direct\n"
     finally:
-        rclpy.try_shutdown(context=context)
+        again.stop()
 
 
 @pytest.mark.ros

@@ -14,6 +14,7 @@ This module imports rclpy; the pure cores never import it.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -31,6 +32,11 @@ DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
 #: The file descriptor of a supervisor's lifeline pipe (gridnav_bringup.supervise): end-of-file
 #: on it means the supervisor is gone, and the process shuts down as on Ctrl-C.
 LIFELINE_ENV = "GRIDNAV_LIFELINE_FD"
+
+
+#: Parameters every rclpy node declares itself; a `ros2 param dump` file lists them, and it
+#: must load back.
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
 
 class ParameterError(ValueError):
@@ -100,7 +106,7 @@ def declare_parameters(node, yaml_file: str | os.PathLike, descriptions: Mapping
         raise ParameterError(f"{yaml_file} for node {node.get_name()!r}: "
                              f"missing defaults {missing}, undocumented {extra}")
     overrides = {name: p.value for name, p in node._parameter_overrides.items()  # rclpy keeps them here
-                 if not name.startswith("qos_overrides.") and name != "use_sim_time"}
+                 if not name.startswith("qos_overrides.") and name not in RCLPY_PARAMETERS}
     unknown = sorted(set(overrides) - set(descriptions))
     if unknown:
         raise ParameterError(f"unknown parameter(s) {', '.join(unknown)} for node {node.get_name()!r}; "
@@ -236,6 +242,53 @@ def throttled(node, throttle: LogThrottle, kind: str, text: str, error: bool = F
             node.get_logger().error(line)
         else:
             node.get_logger().warning(line)
+
+
+# ------------------------------------------------------------------ diagnostics
+def publish_diagnostics(node, period_s: float, report: Callable[[], Any]):
+    """Publish ``report()`` (a :class:`gridnav_core.diagnostics.Status`) on ``diagnostics`` every
+    ``period_s`` seconds of steady time; 0 turns it off. Returns the publisher, or None when off.
+
+    ``period_s`` is the node's ``diagnostics_period_s``: a negative or non-finite one is a
+    ParameterError that names it.
+    """
+    from rclpy.clock import Clock, ClockType
+
+    from . import interfaces as ifc
+
+    if not (math.isfinite(period_s) and period_s >= 0):
+        raise ParameterError(f"{node.get_name()}: diagnostics_period_s must be 0 (off) or a positive number "
+                             f"of seconds, got {period_s}")
+    if period_s == 0:
+        return None
+    topic = ifc.DIAGNOSTICS
+    publisher = node.create_publisher(topic.msg_type, topic.name, topic.pub_qos())
+
+    def tick() -> None:
+        publisher.publish(diagnostics_message([report()], node.get_clock().now().to_msg()))
+    # Steady time: a node under use_sim_time still reports while its clock stands still.
+    node.create_timer(period_s, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return publisher
+
+
+def diagnostics_message(statuses, stamp=None):
+    """A ``diagnostic_msgs/DiagnosticArray`` of :class:`gridnav_core.diagnostics.Status` objects."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray(status=[
+        DiagnosticStatus(level=bytes([s.level]), name=s.name, message=s.message, hardware_id=s.hardware_id,
+                         values=[KeyValue(key=k, value=v) for k, v in s.values]) for s in statuses])
+    if stamp is not None:
+        msg.header.stamp = stamp
+    return msg
+
+
+def read_diagnostics(msg) -> list:
+    """The :class:`gridnav_core.diagnostics.Status` objects of a DiagnosticArray (tools, tests)."""
+    from .diagnostics import Status
+
+    return [Status(s.name, s.level[0] if isinstance(s.level, bytes) else int(s.level), s.message,
+                   tuple((kv.key, kv.value) for kv in s.values), s.hardware_id) for s in msg.status]
 
 
 # ------------------------------------------------------------------ running
