@@ -2,11 +2,14 @@
 
     .venv/bin/python bench/try_preset.py --preset paper --obstacles random --episodes 100000 \
         --eval 5000,20000,100000 --set gamma=0.9 --set epsilon.decay_fraction=0.1
+    .venv/bin/python bench/try_preset.py --preset fast --episodes 500 --eval 300,400,500 --seeds 0,1,2 \
+        --set gamma=0.95
 
 How the numbers in config/agent.yaml were chosen (docs/results/tuning.md): each `--set
 key=value` replaces one value of the preset (dots reach into nested keys; values are JSON).
 Prints test accuracy, collision rate, path-cost ratio, ε, loss, updates and training time at
-every milestone.
+every milestone; with several ``--seeds``, one run per seed and then the mean (and the worst)
+over seeds at every milestone.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ def main() -> int:
     ap.add_argument("--obstacles", default="random")
     ap.add_argument("--episodes", type=int, default=20000)
     ap.add_argument("--eval", default="1000,2000,5000,10000,20000", help="comma-separated milestones")
-    ap.add_argument("--seed", type=int, default=0, help="seeds the learner, the layouts and the fixed layout")
+    ap.add_argument("--seeds", default="0", help="comma-separated seeds, one run each (each seeds the learner, "
+                    "the layouts and the fixed layout)")
     ap.add_argument("--test", type=int, default=1000, help="test episodes per milestone")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=JSON")
     a = ap.parse_args()
@@ -44,18 +48,29 @@ def main() -> int:
     preset = Preset.from_mapping(a.preset, preset)
     obstacles = a.obstacles if a.obstacles == "random" else int(a.obstacles)
     milestones = tuple(int(x) for x in a.eval.split(",") if int(x) <= a.episodes)
-    t = Trainer(RunSettings(scenario=a.scenario, obstacles=obstacles, episodes=a.episodes, preset=a.preset,
-                            seed=a.seed, layout_seed=a.seed, eval_every=0, eval_at=milestones,
-                            test_episodes=a.test, tensorboard=False), preset=preset)
+    seeds = [int(x) for x in a.seeds.split(",")]
+    runs = []
+    for seed in seeds:
+        t = Trainer(RunSettings(scenario=a.scenario, obstacles=obstacles, episodes=a.episodes, preset=a.preset,
+                                seed=seed, layout_seed=seed, eval_every=0, eval_early=(), eval_at=milestones,
+                                test_episodes=a.test, tensorboard=False), preset=preset)
 
-    def show(r):
-        print(f"  episodes {r['milestone']:>6}: accuracy {100 * r['accuracy']:5.1f}%, collisions "
-              f"{100 * r['collision_rate']:4.1f}%, path-cost ratio {r['path_cost_ratio']:.3f}, epsilon "
-              f"{r['epsilon']:.2f}, loss {r['loss']:.3f}, updates {r['updates']}, {r['wall_time']:.0f} s", flush=True)
-    while not t.done:
-        t.train_for(5.0, on_eval=show)
-    print(f"{a.preset} {a.scenario} obstacles={a.obstacles} {' '.join(a.set)}: "
-          f"{t.progress().wall_time:.0f} s of training")
+        def show(r):
+            print(f"  seed {seed}, episodes {r['milestone']:>6}: accuracy {100 * r['accuracy']:5.1f}%, collisions "
+                  f"{100 * r['collision_rate']:4.1f}%, path-cost ratio {r['path_cost_ratio']:.3f}, epsilon "
+                  f"{r['epsilon']:.2f}, loss {r['loss']:.3f}, updates {r['updates']}, {r['wall_time']:.0f} s",
+                  flush=True)
+        while not t.done:
+            t.train_for(5.0, on_eval=show)
+        runs.append({r["milestone"]: r for r in t.history})
+    print(f"{a.preset} {a.scenario} obstacles={a.obstacles} {' '.join(a.set)}, seeds {a.seeds}:")
+    for m in sorted(runs[0]):
+        rows = [run[m] for run in runs if m in run]
+        acc = [r["accuracy"] for r in rows]
+        ratio = [r["path_cost_ratio"] for r in rows]
+        print(f"  episodes {m:>6}: accuracy {100 * sum(acc) / len(acc):5.1f}% (lowest {100 * min(acc):.1f}%), "
+              f"path-cost ratio {sum(ratio) / len(ratio):.3f} (highest {max(ratio):.3f}), "
+              f"{sum(r['wall_time'] for r in rows) / len(rows):.0f} s of training")
     return 0
 
 
