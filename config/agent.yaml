@@ -26,23 +26,30 @@ presets:
     epsilon: {start: 1.0, end: 0.05, decay_fraction: 0.1}  # linear in episodes over the first 10% of the budget
   fast:
     # Anything that learns faster and better, chosen by measurement (docs/results/tuning.md).
-    # An MLP over the grid re-centred on the agent: an obstacle one cell ahead is the same input
-    # wherever the robot stands, so one lesson holds in every cell (99% of random layouts after
-    # ~1000 episodes, where the paper's MLP is at ~80%).
-    network: {type: ego_mlp, hidden: [256, 256], dueling: true}
+    # An MLP over a window of the grid on the agent: an obstacle one cell ahead is the same input
+    # wherever the robot stands and however big the arena is, so one lesson holds in every cell
+    # and one policy serves every arena size (docs/results/arena_sizes.md). The window looks 15
+    # rows ahead (the goal is always north) and 3 behind, 5 columns each side; cells beyond the
+    # arena read as wall. 3 seeds at 500 episodes: a centred 11x11 window 99.9%, ratio 1.078;
+    # this one 99.9%, ratio 1.054 (gamma 0.95); trained on 6x8..16x20 it is >= 99.5% on all.
+    network: {type: ego_window, window: [19, 11], rows_behind: 3, hidden: [256, 256], dueling: true}
     optimizer: adam
+    fused_adam: true            # the same Adam step in one kernel: 4.7 -> 3.4 ms per update here
     loss: huber                 # robust to the +-25 targets early on
     double: true                # Double DQN: less optimistic max over Q(s', .)
     lr: 0.001
-    gamma: 0.95                 # 0.99 gave longer paths (ratio 1.08 vs 1.02 at 4k episodes)
-    target_update: 250
+    gamma: 0.9                  # 3 seeds at 500 episodes: path-cost ratio 1.029 (0.9) vs 1.054 (0.95)
+    target_update: 250          # (unused: the Polyak target below replaces the sync)
+    target_tau: 0.005           # target network = slow average of the online one, updated every step
     batch_size: 128
     buffer_size: 100000
-    learning_starts: 1000
+    learning_starts: 300        # transitions before the first update: learning starts in the first seconds
     n_envs: 32
-    updates_per_step: 0.25
+    updates_per_step: 0.5       # one gradient step per 2 transitions while it learns ...
+    later_updates: {after_episodes: 1000, updates_per_step: 0.05}   # ... and 10x fewer once it is good
     grad_clip: 10.0
+    mirror: true                # each move is also learned mirrored left to right (the world is symmetric)
     # Eq. 6 pays +25 flat for entering the goal, so a diagonal last move ties a straight one;
     # the learner also charges the last move its length, so the shortest path wins the tie.
     charge_goal_move: true
-    epsilon: {start: 1.0, end: 0.02, decay_fraction: 0.3}
+    epsilon: {start: 1.0, end: 0.02, decay_episodes: 250}   # whatever the budget: 500 episodes is the goal

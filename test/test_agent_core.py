@@ -8,7 +8,7 @@ import torch
 
 from gridnav_agent import checkpoint
 from gridnav_agent.learner import DQNLearner, LearnerSettings, linear_schedule, td_target
-from gridnav_agent.networks import EgoMLPQNet, MLPQNet, build_network
+from gridnav_agent.networks import EgoMLPQNet, MLPQNet, build_featurizer, build_network
 from gridnav_agent.policy import load_policy
 from gridnav_agent.replay import Batch, ReplayBuffer
 from gridnav_agent.presets import NetworkSpec, load_preset
@@ -31,9 +31,11 @@ def test_paper_preset_is_the_papers_network():
     assert net(torch.zeros(5, 240)).shape == (5, 8)
 
 
-def test_fast_preset_keeps_240_inputs_and_8_outputs():
-    net = build_network(load_preset("fast").network, SPEC)
-    assert net(torch.zeros(3, 240).index_fill_(1, torch.tensor([0]), 1.0)).shape == (3, 8)
+def test_fast_preset_takes_the_240_bit_state_and_gives_8_values():
+    spec = load_preset("fast").network
+    net, featurize = build_network(spec, SPEC), build_featurizer(spec, SPEC)
+    states = torch.zeros(3, 240).index_fill_(1, torch.tensor([0]), 1.0)
+    assert net(featurize(states)).shape == (3, 8)
     with pytest.raises(ValueError, match="type must be one of mlp, ego_mlp, grid_conv"):
         NetworkSpec.from_mapping({"type": "transformer"})
     with pytest.raises(ValueError, match="unknown network type"):

@@ -61,5 +61,5 @@ def test_trained_policy_reaches_the_goal_line_through_the_whole_graph(trained_po
     assert [e["outcome"] for e in agent_episodes] == ["success"] * 3
     assert [e["steps"] for e in agent_episodes] == [e["moves"] for e in sim_episodes]
     assert all(e["cost"] <= 1.5 * e["optimal_cost"] for e in sim_episodes)
-    assert re.search(r"\[agent\] .*infer mode with ego_mlp", text)
+    assert re.search(r"\[agent\] .*infer mode with ego_window", text)
     assert "exit statuses: sim 0, perception 0, agent 0, firebird_bridge 0" in text

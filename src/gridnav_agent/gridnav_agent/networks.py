@@ -219,5 +219,6 @@ def describe(net: NetworkSpec, spec: GridSpec) -> str:
     if net.type == "ego_window":
         rows, cols = net.window
         return ("ego_window " + "-".join(str(w) for w in [3 * rows * cols, *net.hidden, spec.n_actions])
-                + f" ({rows}x{cols} window on the agent, any arena)")
+                + f" ({rows}x{cols} window on the agent, "
+                + (f"{net.rows_behind} rows behind it, " if net.rows_behind >= 0 else "centred, ") + "any arena)")
     return f"grid_conv {net.layers}x{net.channels}ch -> {spec.n_actions} at the agent's cell"
