@@ -25,6 +25,7 @@ setup(
             "reproduce = gridnav_agent.reproduce:main",
             "agent = gridnav_agent.agent_node:main",
             "evaluate = gridnav_agent.evaluate_cli:main",
+            "learn_offline = gridnav_agent.offline:main",
             "transfer = gridnav_agent.moved:transfer",
         ],
         # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
