@@ -70,3 +70,7 @@
     # from the position in /robot_pose, which takes out the sideways drift of earlier moves
     # (without a fresh pose, the move is planned as for heading).
     aim: heading
+
+    # Seconds between two /diagnostics reports (port, connected, moves,
+    # errors, last byte, emergency stop); 0 = none.
+    diagnostics_period_s: 1.0

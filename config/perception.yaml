@@ -73,3 +73,10 @@
     # Seconds between two error (or "robot not found") log lines of the same
     # kind; a bad camera stream must not flood the log.
     log_throttle_s: 2.0
+    # Pixels per cell of /perception/debug_image, the frame warped top-down
+    # with the grid, the obstacle cells read and the pose found drawn on it
+    # (48 -> 480x384). Drawn and published only while someone subscribes.
+    debug_pixels_per_cell: 48
+    # Seconds between two /diagnostics reports (frames per second, frames
+    # rejected by kind, robot not found); 0 = none.
+    diagnostics_period_s: 1.0

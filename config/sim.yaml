@@ -49,3 +49,6 @@
     poll_rate: 100.0
     # Seconds between two log lines about the same kind of refused input.
     log_throttle_s: 1.0
+    # Seconds between two /diagnostics reports (mode, world, episode, moves);
+    # 0 = none.
+    diagnostics_period_s: 1.0

@@ -118,7 +118,7 @@ def import_type(type_name: str):
 
 
 # ------------------------------------------------------------------ the graph's topics
-CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", IMAGE, "sim (or a camera driver)", "perception",
+CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", IMAGE, "sim or camera", "perception",
                      "the overhead camera: bgr8 (rgb8 accepted), 640x512 for the default calibration")
 GRID_STATE = Topic("grid_state", "std_msgs/msg/UInt8MultiArray", NEWEST, "perception", "agent",
                    "the grid state: layout dims rows, cols, bits; rows x cols x bits bytes of 0/1",
@@ -163,21 +163,26 @@ MARKERS = Topic("viz/markers", "visualization_msgs/msg/MarkerArray", latched(), 
 TRANSITION = Topic("agent/transition", "std_msgs/msg/UInt8MultiArray", EVENTS, "agent", "recorders, the fleet learner",
                    "one real transition (state, action, reward, next state, done), gridnav_core.transitions' bytes")
 WEIGHTS = Topic("learner/weights", "std_msgs/msg/UInt8MultiArray", latched(), "fleet learner", "agents",
-                "the newest policy weights, a gridnav checkpoint's bytes, with their version")
+                "the newest weights: run, version and network spec, then a gridnav checkpoint's bytes (gridnav_agent.weights)")
+LEARNER_STATUS = Topic("learner/status", "std_msgs/msg/String", latched(), "fleet learner", "fleet, people, tests",
+                       "one JSON object: weights version, updates, and per robot transitions and episodes")
 
 RESET = Service("reset", "std_srvs/srv/Trigger", "sim", "start the next episode now; the reply's message is its "
                 "layout as JSON")
-SET_LEARNING = Service("agent/set_learning", "std_srvs/srv/SetBool", "agent (train mode)",
+SET_LEARNING = Service("agent/set_learning", "std_srvs/srv/SetBool", "agent (train and follow modes)",
                        "true: learn with exploration; false: greedy, not learning")
 AGENT_PAUSE = Service("agent/pause", "std_srvs/srv/SetBool", "agent",
                       "true: send no new action (the robot rests after its move) until false")
 ESTOP = Service("firebird/estop", "std_srvs/srv/SetBool", "firebird_bridge",
                 "true: stop the robot now and refuse every action until false; state on firebird/status")
+LEARNER_SET_LEARNING = Service("learner/set_learning", "std_srvs/srv/SetBool", "fleet learner",
+                               "false: pay the owed updates, broadcast, then freeze the weights (a test block); "
+                               "true: learn again")
 
 TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STATUS, AGENT_EPISODE, TRAINER_PROGRESS,
           SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE, CAMERA_INFO, Q_VALUES, DEBUG_IMAGE, DIAGNOSTICS,
-          OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS)
-SERVICES = (RESET, SET_LEARNING, AGENT_PAUSE, ESTOP)
+          OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS, LEARNER_STATUS)
+SERVICES = (RESET, SET_LEARNING, AGENT_PAUSE, ESTOP, LEARNER_SET_LEARNING)
 
 
 # ------------------------------------------------------------------ the /grid_state layout

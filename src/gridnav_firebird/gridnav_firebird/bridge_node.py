@@ -21,8 +21,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String, UInt32
 
-from gridnav_core import interfaces as ifc
-from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, run, throttled
+from gridnav_core import diagnostics, interfaces as ifc
+from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, publish_diagnostics, run, throttled
 
 from . import motion, protocol
 from .link import SerialLink, SerialLinkError
@@ -50,6 +50,7 @@ DESCRIPTIONS = {
     "pose_timeout": "seconds a /robot_pose stays fresh enough to give the heading",
     "aim": "heading: turn to the action's heading and drive 1 (1.41) cells; cell_centre: turn and drive to the "
            "centre of the action's cell from the measured position (needs /robot_pose)",
+    "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 AIMS = ("heading", "cell_centre")
 
@@ -91,6 +92,8 @@ class FirebirdBridge(Node):
         self.estopped = False
         self._refusals = LogThrottle(1.0)        # one line per kind of refused action per second
         self._line_noise = LogThrottle(5.0)
+        self.errors = 0            # serial errors: failed opens and lost links (diagnostics)
+        self.last_byte: bytes | None = None
 
         self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
         self.pub_status = self.create_publisher(String, ifc.FIREBIRD_STATUS.name, ifc.FIREBIRD_STATUS.pub_qos())
@@ -103,6 +106,7 @@ class FirebirdBridge(Node):
         tick = min(0.1, max(0.01, p.cmd_timeout / 4))
         self.create_timer(tick, self._on_tick, clock=steady)
         self._reconnect_timer = self.create_timer(p.reconnect_period, self._try_connect, clock=steady)
+        publish_diagnostics(self, p.diagnostics_period_s, self._report)
 
         self.get_logger().info(
             f"Firebird V bridge on {p.port} at {p.baud} baud; bytes {self._bytes_text()}; "
@@ -243,6 +247,7 @@ class FirebirdBridge(Node):
         try:
             self.link.open()
         except SerialLinkError as exc:
+            self.errors += 1
             self.get_logger().error(f"{exc}; retrying every {self.params.reconnect_period:g} s")
             return
         self.echo.clear()
@@ -262,12 +267,14 @@ class FirebirdBridge(Node):
             self._lost(exc)
             return False
         now = time.monotonic()
+        self.last_byte = byte
         self.echo.sent(byte, now)
         if byte == self.byte_map.stop:
             self._last_activity = now
         return True
 
     def _lost(self, exc: SerialLinkError) -> None:
+        self.errors += 1
         self.link.close()
         aborted = f"; move {self.moves_done + 1} aborted (not counted)" if self._run is not None else ""
         self._run = None
@@ -283,6 +290,20 @@ class FirebirdBridge(Node):
         if status != self._status:
             self._status = status
             self.pub_status.publish(String(data=status))
+
+    def _report(self) -> diagnostics.Status:
+        p = self.params
+        values = {"port": p.port, "baud": p.baud, "connected": self.link.is_open, "status": self._status,
+                  "moves": self.moves_done, "errors": self.errors,
+                  "last byte": "none" if self.last_byte is None else f"{self._name(self.last_byte)} {self.last_byte!r}",
+                  "estop": self.estopped}
+        if self.estopped:
+            level, message = diagnostics.WARN, "emergency stop engaged; actions refused"
+        elif not self.link.is_open:
+            level, message = diagnostics.ERROR, f"not connected to {p.port}"
+        else:
+            level, message = diagnostics.OK, self._status
+        return diagnostics.status(self.get_name(), level, message, values, hardware_id=p.port)
 
     def _name(self, byte: bytes) -> str:
         return self.byte_map.command(byte) or repr(byte)

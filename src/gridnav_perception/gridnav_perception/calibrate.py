@@ -28,12 +28,9 @@ import yaml
 
 from gridnav_core import config as _config
 
-from .extractor import Detection, GridExtractor
+from .drawing import annotate
+from .extractor import GridExtractor
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, PerceptionConfig
-
-GRID_BGR = (255, 255, 0)       # cyan: the calibrated grid
-OBSTACLE_BGR = (0, 255, 255)   # yellow: cells with the obstacle bit
-ROBOT_BGR = (255, 0, 255)      # magenta: robot centre and heading
 
 
 def parse_corners(text: str) -> list[float]:
@@ -52,32 +49,6 @@ def parse_setting(text: str) -> tuple[str, object]:
         raise argparse.ArgumentTypeError(f"--set takes NAME=VALUE with NAME one of {', '.join(sorted(DESCRIPTIONS))}; "
                                          f"got {text!r}")
     return name, yaml.safe_load(value)  # YAML: 0.4, 12, [40, 85] as in the parameter file
-
-
-def annotate(frame: np.ndarray, extractor: GridExtractor, detection: Detection | None) -> np.ndarray:
-    """The frame with the calibrated grid, the obstacle cells and the robot pose drawn on it."""
-    spec, out = extractor.spec, frame.copy()
-
-    def to_image(points):
-        pts = np.asarray(points, np.float64).reshape(-1, 1, 2)
-        return cv2.perspectiveTransform(pts, extractor.cell_to_image).reshape(-1, 2)
-
-    for r in range(spec.rows + 1):
-        a, b = to_image([(0, r), (spec.cols, r)])
-        cv2.line(out, _pt(a), _pt(b), GRID_BGR, 1, cv2.LINE_AA)
-    for c in range(spec.cols + 1):
-        a, b = to_image([(c, 0), (c, spec.rows)])
-        cv2.line(out, _pt(a), _pt(b), GRID_BGR, 1, cv2.LINE_AA)
-    if detection is not None:
-        for r, c in detection.obstacles:
-            quad = to_image([(c + 0.15, r + 0.15), (c + 0.85, r + 0.15), (c + 0.85, r + 0.85), (c + 0.15, r + 0.85)])
-            cv2.polylines(out, [np.round(quad).astype(np.int32)], True, OBSTACLE_BGR, 2, cv2.LINE_AA)
-        pose = detection.pose
-        tip = (pose.x + 0.45 * math.sin(pose.heading), pose.y - 0.45 * math.cos(pose.heading))
-        centre, tip = to_image([(pose.x, pose.y), tip])
-        cv2.circle(out, _pt(centre), 3, ROBOT_BGR, -1, cv2.LINE_AA)
-        cv2.arrowedLine(out, _pt(centre), _pt(tip), ROBOT_BGR, 2, cv2.LINE_AA, tipLength=0.3)
-    return out
 
 
 def fraction_table(fractions: np.ndarray, obstacles: set[tuple[int, int]]) -> str:
@@ -146,10 +117,6 @@ def main(argv=None) -> int:
         cv2.imwrite(args.canonical, extractor.canonical_view(frame))
         print(f"wrote {args.canonical}")
     return 0 if detection is not None else 1
-
-
-def _pt(p) -> tuple[int, int]:
-    return int(round(float(p[0]))), int(round(float(p[1])))
 
 
 if __name__ == "__main__":

@@ -149,10 +149,17 @@ class GridExtractor:
         frame, to_hsv = self._readable(frame)
         return self._green_fractions(cv2.cvtColor(self._warp_grid(frame), to_hsv), pose)
 
-    def canonical_view(self, frame: np.ndarray) -> np.ndarray:
-        """The frame warped to the canonical top-down image the extractor segments (BGR)."""
+    def canonical_view(self, frame: np.ndarray, pixels_per_cell: int | None = None) -> np.ndarray:
+        """The frame warped to the canonical top-down image the extractor segments (BGR), or to
+        one of ``pixels_per_cell`` (a larger one to look at: the debug image)."""
         frame, to_hsv = self._readable(frame)
-        grid = self._warp_grid(frame)
+        g = pixels_per_cell or self.config.grid_pixels_per_cell
+        if g == self.config.grid_pixels_per_cell:
+            grid = self._warp_grid(frame)
+        else:
+            grid = cv2.warpPerspective(frame, self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0),
+                                       (self.spec.cols * g, self.spec.rows * g),
+                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
         return grid if to_hsv == cv2.COLOR_BGR2HSV else np.ascontiguousarray(grid[:, :, ::-1])
 
     # --------------------------------------------------------------- internals

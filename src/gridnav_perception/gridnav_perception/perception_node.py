@@ -6,7 +6,11 @@ overridden with the standard
 publishes ``grid_state`` (rows x cols x bits bytes of 0/1) and ``robot_pose``
 (x, y in cell units, theta clockwise from north in radians): types and QoS in
 :mod:`gridnav_core.interfaces`. A frame in which the robot is not found
-publishes nothing. The work is done by
+publishes nothing. While someone reads ``perception/debug_image``, each frame
+also goes out warped top-down with what was read drawn on it
+(:func:`gridnav_perception.drawing.debug_view`); with no reader it costs
+nothing. Its health (frames per second, rejected frames by kind) goes out on
+``diagnostics``. The work is done by
 :class:`gridnav_perception.extractor.GridExtractor`; this file only moves
 messages.
 """
@@ -24,15 +28,18 @@ from sensor_msgs.msg import Image
 
 import numpy as np
 
-from gridnav_core import composition, image, interfaces as ifc
+from gridnav_core import composition, diagnostics, image, interfaces as ifc
 from gridnav_core.image import ImageError
-from gridnav_core.node import LogThrottle, declare_parameters, require, run, throttled
+from gridnav_core.node import LogThrottle, declare_parameters, publish_diagnostics, require, run, throttled
 
+from .drawing import debug_view
 from .extractor import GridExtractor
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, PerceptionConfig
 
 NODE_DESCRIPTIONS = {
     "log_throttle_s": "seconds between two log lines about rejected images (or about a robot not found)",
+    "debug_pixels_per_cell": "pixels per cell of /perception/debug_image (drawn only while it has a reader)",
+    "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 
 
@@ -42,6 +49,9 @@ class PerceptionNode(Node):
         p = declare_parameters(self, PARAMETERS_FILE, {**DESCRIPTIONS, **NODE_DESCRIPTIONS})
         require(math.isfinite(p.log_throttle_s) and p.log_throttle_s > 0, NODE_NAME,
                 f"log_throttle_s must be a positive number of seconds, got {p.log_throttle_s}")
+        require(8 <= p.debug_pixels_per_cell <= 128, NODE_NAME,
+                f"debug_pixels_per_cell must be in 8..128, got {p.debug_pixels_per_cell}")
+        self.debug_pixels_per_cell = p.debug_pixels_per_cell
         self.throttle = LogThrottle(p.log_throttle_s)   # each kind of bad image on its own clock
         self.rejected_by_kind: dict[str, int] = {}
         # The images OpenCV works on here are tiny: worker threads cost more than they save,
@@ -51,9 +61,11 @@ class PerceptionNode(Node):
         self.extractor = GridExtractor(PerceptionConfig.from_parameters(vars(p)))
         spec = self.extractor.spec
         self.frames = self.published = self.rejected = self.not_found = 0
+        self.debug_images = 0
 
         self.pub_state = self.create_publisher(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, ifc.GRID_STATE.pub_qos())
         self.pub_pose = self.create_publisher(Pose2D, ifc.ROBOT_POSE.name, ifc.ROBOT_POSE.pub_qos())
+        self.pub_debug = self.create_publisher(Image, ifc.DEBUG_IMAGE.name, ifc.DEBUG_IMAGE.pub_qos())
         # Each frame is read inside the image callback rather than stored for a timer: a
         # read takes about a millisecond, far below the frame period, and a timer would add
         # up to its whole period to the camera-to-command latency (goal: p95 <= 15 ms).
@@ -61,6 +73,9 @@ class PerceptionNode(Node):
         images = self.create_subscription(Image, ifc.CAMERA_IMAGE.name, self._on_image, ifc.CAMERA_IMAGE.sub_qos(),
                                           qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.image_topic = images.topic_name
+        self._fps = diagnostics.RateMeter()
+        self._last_report = (0, 0, 0, 0)   # frames, published, rejected, not found at the last report
+        publish_diagnostics(self, p.diagnostics_period_s, self._report)
         # In a composed process (a container with the camera or the sim), the frame comes as an
         # array and the grid state goes to the agent as one: no trip through DDS for either.
         self._detach = composition.attach(self.image_topic, self._on_frame)
@@ -88,7 +103,8 @@ class PerceptionNode(Node):
     def _read(self, frame: "Image | np.ndarray") -> None:
         self.frames += 1
         try:
-            detection = self.extractor.extract(frame if isinstance(frame, np.ndarray) else image.to_bgr(frame))
+            bgr = frame if isinstance(frame, np.ndarray) else image.to_bgr(frame)
+            detection = self.extractor.extract(bgr)
         except ValueError as exc:  # ImageError (malformed message) or a frame that does not fit the calibration
             kind = exc.kind if isinstance(exc, ImageError) else "calibration"
             self.rejected += 1
@@ -100,6 +116,7 @@ class PerceptionNode(Node):
             self.not_found += 1
             throttled(self, self.throttle, "not found", f"robot not found in the image; nothing published "
                       f"({self.not_found} of {self.frames} frames so far)")
+            self._debug(bgr, detection, frame)
             return
         pose = detection.pose
         self.pub_pose.publish(Pose2D(x=pose.x, y=pose.y, theta=pose.heading))
@@ -112,6 +129,40 @@ class PerceptionNode(Node):
         # Published in every case (it is small): readers in other processes, and viewers.
         self.pub_state.publish(ifc.state_message(detection.state, spec.rows, spec.cols, spec.bits_per_cell))
         self.published += 1
+        self._debug(bgr, detection, frame)
+
+    def _debug(self, bgr: np.ndarray, detection, frame) -> None:
+        """The debug image, after the state (off the latency path), drawn only while someone
+        reads it: asking costs about a microsecond."""
+        if not self.pub_debug.get_subscription_count():
+            return
+        out = image.fill(Image(), debug_view(self.extractor, bgr, detection, self.debug_pixels_per_cell), "bgr8")
+        if isinstance(frame, Image):
+            out.header = frame.header    # the camera frame's stamp: the two can be lined up
+        else:
+            out.header.stamp = self.get_clock().now().to_msg()
+        self.pub_debug.publish(out)
+        self.debug_images += 1
+
+    def _report(self) -> diagnostics.Status:
+        totals = (self.frames, self.published, self.rejected, self.not_found)
+        frames, published, rejected, not_found = (a - b for a, b in zip(totals, self._last_report))
+        self._last_report = totals
+        values = {"fps": self._fps.rate(self.frames), "frames": self.frames, "published": self.published,
+                  "robot not found": self.not_found, "rejected": self.rejected}
+        values.update({f"rejected {kind}": n for kind, n in sorted(self.rejected_by_kind.items())})
+        values["debug images"] = self.debug_images
+        if frames == 0:
+            level, message = diagnostics.WARN, f"no frames on {self.image_topic}"
+        elif rejected == frames:
+            level, message = diagnostics.ERROR, f"every frame rejected ({', '.join(sorted(self.rejected_by_kind))})"
+        elif published == 0:
+            level, message = diagnostics.WARN, "robot not found in any frame"
+        elif rejected or not_found:
+            level, message = diagnostics.WARN, f"{published} of {frames} frames read"
+        else:
+            level, message = diagnostics.OK, "reading frames"
+        return diagnostics.status(self.get_name(), level, message, values)
 
 
 def main(args=None) -> int:

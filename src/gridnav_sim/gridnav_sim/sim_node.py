@@ -40,9 +40,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String, UInt32
 
-from gridnav_core import composition, image, interfaces as ifc
+from gridnav_core import composition, diagnostics, image, interfaces as ifc
 from gridnav_core.gridworld import GridSpec
-from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, require, run, throttled
+from gridnav_core.node import (LogThrottle, ParameterError, declare_parameters, log, publish_diagnostics, require, run,
+                               throttled)
 from gridnav_firebird.emulator import FirmwareEmulator
 
 from .arena import WORLDS, Arena, ArenaBusy, EpisodeRecord, GridArena
@@ -71,6 +72,7 @@ DESCRIPTIONS = {
     "move_duration": "direct mode: seconds (at time_scale 1) a move is animated over; 0 jumps",
     "poll_rate": "serial mode: reads of the pseudo-terminal per second (at least 100)",
     "log_throttle_s": "seconds between two log lines about the same kind of refused input",
+    "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 
 
@@ -160,6 +162,7 @@ class SimNode(Node):
         self.episodes = 0              # episodes started
         self.finished = 0              # episodes ended
         self.moves_done = 0            # direct mode: the /move_done count
+        self.frames = 0                # camera frames rendered
         self._reset_at: float | None = None
         self._last_frame = now
         self._closed = False
@@ -186,6 +189,8 @@ class SimNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p.poll_rate, self._on_tick, clock=steady)
         self.create_timer(1.0 / p.camera_rate, self._on_frame, clock=steady)
+        self._fps = diagnostics.RateMeter()
+        publish_diagnostics(self, p.diagnostics_period_s, self._report)
         source = (f"serial port {self.input.device_path}" if p.mode == "serial" else "actions on /action")
         self.get_logger().info(
             f"sim: mode {p.mode}, world {p.world}, scenario {p.scenario} with {obstacles} obstacles, "
@@ -268,6 +273,7 @@ class SimNode(Node):
         self._advance(now)   # the frame shows the world as it is now
         pose = self.arena.shown_pose()
         frame = self.renderer.render(pose.x, pose.y, pose.heading, self.arena.obstacles)
+        self.frames += 1
         dt = (now - self._last_frame) * self.scale
         self._last_frame = now
         frame = self.camera.apply(frame, dt, marker_discs(self.renderer, *pose), self.renderer.style.robot_body_rgb)
@@ -289,6 +295,18 @@ class SimNode(Node):
         self.pub_pose.publish(Pose2D(x=float(pose.x), y=float(pose.y), theta=float(theta)))
         spec = self.spec
         self.pub_state.publish(ifc.state_message(self.arena.shown_state(), spec.rows, spec.cols, spec.bits_per_cell))
+
+    def _report(self) -> diagnostics.Status:
+        p, arena = self.params, self.arena
+        values = {"mode": p.mode, "world": p.world, "scenario": p.scenario, "episode": arena.episode,
+                  "moves": arena.moves, "episode over": arena.done, "episodes finished": self.finished,
+                  "fps": self._fps.rate(self.frames), "time_scale": self.scale}
+        if p.mode == "serial":
+            values["serial port"] = self.input.device_path
+        else:
+            values["moves done"] = self.moves_done   # the /move_done count
+        message = f"episode {arena.episode}: " + ("over" if arena.done else f"{arena.moves} moves")
+        return diagnostics.status(self.get_name(), diagnostics.OK, message, values)
 
     # ------------------------------------------------------------ shutdown
     def close(self) -> None:

@@ -1,0 +1,139 @@
+"""The camera node as ``ros2 run gridnav_perception camera`` starts it, on its own domain.
+
+A short video rendered by the simulator (MJPG in AVI) is played into the perception node,
+which must read the rendered layout from it; a camera that is not there is named once,
+retried, and the node stops cleanly; a file that is not there stops it at start-up.
+"""
+
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from gridnav_core import diagnostics, interfaces as ifc
+from gridnav_core.gridworld import GridSpec
+from gridnav_core.node import read_diagnostics
+from gridnav_sim.render import ArenaRenderer
+from launch_harness import NodeProcess
+
+pytestmark = pytest.mark.ros
+
+SPEC = GridSpec.from_config()
+AGENT, OBSTACLES = (6, 4), [(2, 3), (4, 6), (5, 1), (1, 8)]
+FRAMES = 6
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory):
+    """FRAMES frames of one layout, the robot turning in its cell, as the sim's camera draws them."""
+    path = tmp_path_factory.mktemp("camera") / "arena.avi"
+    renderer = ArenaRenderer(SPEC)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (640, 512))
+    assert writer.isOpened(), "OpenCV cannot write MJPG video here"
+    for i in range(FRAMES):
+        writer.write(np.ascontiguousarray(renderer.render_cell(AGENT, 0.4 * i, OBSTACLES)[:, :, ::-1]))
+    writer.release()
+    return path
+
+
+def wait_status(probe, name, predicate=lambda s: True, timeout=20.0) -> diagnostics.Status:
+    """The first status of node ``name`` on /diagnostics that satisfies ``predicate``."""
+    found = []
+
+    def match(msg):
+        found[:] = [s for s in read_diagnostics(msg) if s.name == name and predicate(s)]
+        return bool(found)
+    probe.wait_for("/diagnostics", match, timeout=timeout)
+    return found[0]
+
+
+def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain_id, video):
+    probe.subscribe(ifc.CAMERA_IMAGE, keep=5)
+    probe.subscribe(ifc.CAMERA_INFO)
+    probe.subscribe(ifc.GRID_STATE)
+    probe.subscribe(ifc.DIAGNOSTICS)
+    camera = NodeProcess("camera", domain_id=domain_id,
+                         params={"source": str(video), "rate_hz": 15.0, "frame_id": "overhead",
+                                 "diagnostics_period_s": 0.3})
+    perception = NodeProcess("perception", domain_id=domain_id)
+    try:
+        info = probe.wait_for("/camera/camera_info", timeout=30)
+        assert (info.width, info.height, info.header.frame_id) == (640, 512, "overhead")
+        assert info.distortion_model == "plumb_bob" and not any(info.k) and not any(info.p)   # uncalibrated
+        frame = probe.wait_for("/camera/image_raw", timeout=10)
+        assert (frame.encoding, frame.width, frame.height, frame.step) == ("bgr8", 640, 512, 1920)
+        assert frame.header.frame_id == "overhead"
+        probe.unsubscribe("/camera/image_raw")   # 1 MB frames the probe no longer reads
+        expected = SPEC.encode(AGENT, OBSTACLES, dtype=np.uint8)
+        state = probe.wait_for("/grid_state", lambda m: np.array_equal(np.frombuffer(bytes(m.data), np.uint8),
+                                                                       expected), timeout=30)
+        assert len(state.data) == SPEC.n_features
+        # It loops: more frames than the file has; and some in the last period, at about rate_hz.
+        status = wait_status(probe, "camera", lambda s: int(s.value("frames")) > FRAMES and float(s.value("fps")) > 0)
+        assert status.level == diagnostics.OK and status.message == "streaming"
+        assert (status.value("kind"), status.value("connected"), status.value("state")) == ("file", "true",
+                                                                                           "streaming")
+        assert status.value("source") == str(video) and status.hardware_id == str(video)
+        assert status.value("frame size") == "640x512" and int(status.value("loops")) >= 1
+        assert float(status.value("fps")) <= 40   # a rate per second of a 0.3 s window: not 15 exactly
+    finally:
+        perception.stop()   # SIGINT; asserts exit status 0
+        camera.stop()
+
+
+def test_a_file_that_ends_without_loop_says_so_and_keeps_running(probe, domain_id, video):
+    probe.subscribe(ifc.DIAGNOSTICS)
+    camera = NodeProcess("camera", domain_id=domain_id, params={"source": str(video), "loop": False,
+                                                                "rate_hz": 30.0, "diagnostics_period_s": 0.2})
+    try:
+        camera.wait_for_output(rf"ended after {FRAMES} frames; no more frames are published "
+                               r"\(loop:=true plays it again\)")
+        status = wait_status(probe, "camera", lambda s: s.value("state") == "ended")
+        assert status.level == diagnostics.WARN and status.value("frames read") == str(FRAMES)
+        assert 1 <= int(status.value("frames")) <= FRAMES   # published: a frame the next one overtook is not
+        assert camera.alive()
+    finally:
+        camera.stop()
+
+
+def test_a_missing_camera_is_named_once_and_retried_until_stopped(probe, domain_id):
+    probe.subscribe(ifc.DIAGNOSTICS)
+    camera = NodeProcess("camera", domain_id=domain_id,
+                         params={"source": "/dev/video99", "retry_period_s": 0.2, "log_repeat_s": 1000.0,
+                                 "diagnostics_period_s": 0.2})
+    try:
+        camera.wait_for_output(r"cannot open /dev/video99: no such device \(unplugged\? .*\); retrying every 0.2 s")
+        # Attempts go on, and are counted, while the node keeps running.
+        status = wait_status(probe, "camera", lambda s: int(s.value("failed attempts")) >= 5)
+        assert status.level == diagnostics.ERROR and status.message.startswith("cannot open /dev/video99")
+        assert (status.value("connected"), status.value("state"), status.value("frames")) == ("false",
+                                                                                           "connecting", "0")
+        assert camera.alive()
+        out = camera.output()
+        assert out.count("cannot open /dev/video99") == 1, out   # said once, not once per attempt
+        assert "[ WARN:" not in out and "VIDEOIO" not in out   # none of OpenCV's own warnings
+    finally:
+        camera.stop()   # SIGINT; asserts exit status 0
+
+
+@pytest.mark.parametrize("name, content, error", [
+    ("missing.avi", None, r"error: camera: source \S+missing.avi: no such file \(a camera is /dev/videoN"),
+    ("notes.avi", b"not a video", r"error: camera: cannot open \S+notes.avi: OpenCV cannot read a video from it"),
+])
+def test_a_file_that_cannot_be_played_stops_the_node_at_start(domain_id, tmp_path, name, content, error):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    camera = NodeProcess("camera", domain_id=domain_id, params={"source": str(path)})
+    camera.proc.wait(30)
+    assert camera.stop(expect=2) == 2
+    assert re.search(error, camera.output()), camera.output()
+    assert "Traceback" not in camera.output()
+
+
+def test_bad_camera_parameters_are_named(domain_id):
+    camera = NodeProcess("camera", domain_id=domain_id, params={"source": "/dev/video99", "rate_hz": 0.0})
+    camera.proc.wait(30)
+    assert camera.stop(expect=2) == 2
+    assert "error: camera: rate_hz must be a positive number, got 0.0" in camera.output()
