@@ -20,6 +20,7 @@ from gridnav_core import image as image_codec, interfaces as ifc
 from gridnav_sim.layouts import LayoutSampler
 from gridnav_core.gridworld import GridSpec
 from gridnav_sim.render import ArenaRenderer, RenderStyle
+from gridnav_core.node import read_diagnostics
 from launch_harness import NodeProcess
 
 SPEC = GridSpec.from_config()
@@ -158,6 +159,15 @@ MALFORMED = {
 THROTTLE_S = 0.3
 
 
+def rejected_count(probe) -> int | None:
+    """Perception's count of rejected frames in its newest diagnostics (None before the first)."""
+    for msg in reversed(probe.messages("/" + ifc.DIAGNOSTICS.name)):
+        for status in read_diagnostics(msg):
+            if status.name == "perception":
+                return int(dict(status.values)["rejected"])
+    return None
+
+
 def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_node_keeps_working(rig):
     good_state = SPEC.encode((6, 2), [(4, 4)], dtype=np.uint8)
     good = image((6, 2), 0.0, [(4, 4)], "bgr8")
@@ -166,12 +176,22 @@ def test_malformed_images_are_refused_with_clear_rate_limited_errors_and_the_nod
         rig.node.wait_for_output(r"rejected image on /camera/image_raw: " + error, timeout=5)
         assert rig.node.alive(), kind
         rig.send_until_state(good, good_state)  # still reading frames, and right
-    # A flood of bad frames is logged now and then, not once per frame.
+    # A flood of bad frames is logged now and then, not once per frame. The camera topic keeps
+    # the newest frame only, so a burst may be read as a few: the flood goes on until the node's
+    # own count (its diagnostics) says it rejected 30 more.
+    rig.probe.subscribe(ifc.DIAGNOSTICS)
+    rig.probe.wait_for("/" + ifc.DIAGNOSTICS.name,
+                       lambda m: any(st.name == "perception" for st in read_diagnostics(m)), timeout=15)
     logged_before = rig.node.output().count("rejected image")
     bad = MALFORMED["mono8"][0]
     started = time.monotonic()
-    for _ in range(40):
-        rig.images.publish(bad)
+    rejected_before = rejected_count(rig.probe)
+    deadline = started + 60
+    while rejected_count(rig.probe) < rejected_before + 30:
+        assert time.monotonic() < deadline, "perception did not count 30 more rejected frames within 60 s"
+        for _ in range(10):
+            rig.images.publish(bad)
+            time.sleep(0.01)
     rig.send_until_state(good, good_state)   # read in order: the flood has been read once this is
     flood_s = time.monotonic() - started
     logged_in_flood = rig.node.output().count("rejected image") - logged_before
