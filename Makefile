@@ -1,6 +1,7 @@
 # gridnav: the two commands of the README, plus benchmarks.
 #   make run    set up .venv if needed, then run the main job
 #   make test   set up .venv if needed, then run the whole test suite
+#   make test-ray  also install Ray (requirements-ray.txt), then run the Ray test (test_ray/)
 #   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md)
 
 PYTHON ?= python3
@@ -13,7 +14,7 @@ ROOF   := gridnav_bringup
 SETUPS := $(foreach p,$(PKGS) $(ROOF),src/$(p)/setup.py src/$(p)/package.xml)
 STAMP  := $(VENV)/.gridnav-installed
 
-.PHONY: run test bench setup clean
+.PHONY: run test test-ray bench setup clean
 
 setup: $(STAMP)
 
@@ -33,6 +34,11 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# Ray is optional (reproduce --backend ray): its test is outside pytest.ini's testpaths.
+test-ray: $(STAMP)
+	$(PY) -m pip install --quiet -r requirements-ray.txt
+	$(PY) -m pytest test_ray
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-bench.txt

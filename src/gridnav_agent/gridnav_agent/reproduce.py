@@ -4,11 +4,15 @@
     ros2 run gridnav_agent reproduce --table all --preset paper --jobs 2
     ros2 run gridnav_agent reproduce --table IV --seeds 5 --backend ray [--address ADDR]
     ros2 run gridnav_agent reproduce --table II --quick
+    ros2 run gridnav_agent reproduce --table II --columns 2 --rows 100,200 --seeds 2 --preset fast
+
 
 One training run (a job) per column and seed, with the table's last row as its
-budget, evaluated at every row. Jobs run in worker processes (``--backend
+budget, evaluated at every row (``--columns`` and ``--rows`` pick others: a
+small sweep, a test). Jobs run in worker processes (``--backend
 multiprocessing``, ``--jobs`` at a time) or as Ray tasks of one CPU each
-(``--backend ray``, on a local Ray or on the cluster at ``--address``). Each
+(``--backend ray``: a local Ray of ``--jobs`` CPUs, all of them by default, or
+the cluster at ``--address``; ``pip install -r requirements-ray.txt``). Each
 job's result is written to ``<out>/jobs/`` the moment it ends, and a rerun
 skips every job whose result is there, so a long run can be stopped and
 continued. The tables (mean over seeds, the spread, the paper's value beside
@@ -19,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import multiprocessing as mp
+import os
 import platform
 import sys
 import time
@@ -76,17 +82,24 @@ def paper_tables() -> dict:
 
 
 def make_jobs(tables: list[str], preset: str, seeds: int | None, quick: bool, test_episodes: int,
-              device: str) -> list[Job]:
+              device: str, columns: Iterable[str] | None = None, rows: Iterable[int] | None = None) -> list[Job]:
+    """The jobs of ``tables``: every column (or those named in ``columns``), ``seeds`` each, tested at
+    the table's rows (or at ``rows``, the last of them the budget)."""
     jobs = []
+    wanted = None if columns is None else {str(c) for c in columns}
     for name in tables:
         t = paper_tables()[name]
-        rows = tuple(int(r) for r in t["rows"])
+        table_rows = tuple(int(r) for r in t["rows"])
         n_seeds = seeds or int(t["seeds"])
         if quick:
-            rows, n_seeds = rows[:QUICK_ROWS], min(n_seeds, QUICK_SEEDS)
+            table_rows, n_seeds = table_rows[:QUICK_ROWS], min(n_seeds, QUICK_SEEDS)
+        if rows is not None:
+            table_rows = tuple(sorted({int(r) for r in rows}))
         for column in t["columns"]:
+            if wanted is not None and str(column) not in wanted:
+                continue
             for seed in range(n_seeds):
-                jobs.append(Job(name, column, seed, t["scenario"], rows, preset, test_episodes, device))
+                jobs.append(Job(name, column, seed, t["scenario"], table_rows, preset, test_episodes, device))
     return jobs
 
 
@@ -118,7 +131,10 @@ def render_table(name: str, cells: dict, results: list[dict], markdown: bool) ->
         lines.append(f"TABLE {name}: {t['title']} ({t['scenario']})")
         lines.append("  ".join(f"{h:>19}" for h in head))
     missed = 0
-    for row, paper_row in t["rows"].items():
+    paper_rows = {int(r): v for r, v in t["rows"].items()}
+    own_rows = {k[2] for k in cells if k[0] == name} - set(paper_rows)   # --rows the paper has no value for
+    for row in sorted(set(paper_rows) | own_rows):
+        paper_row = paper_rows.get(row, [None] * len(columns))
         if not any((name, c, int(row)) in cells for c in columns):
             continue
         out = [str(row)]
@@ -127,11 +143,11 @@ def render_table(name: str, cells: dict, results: list[dict], markdown: bool) ->
             if cell is None:
                 out.append("-")
                 continue
-            below = cell["accuracy"] + 1e-9 < paper
+            below = paper is not None and cell["accuracy"] + 1e-9 < paper
             missed += below
             mark = " ▼" if below else ""
             spread = f" ±{cell['std']:.1f}" if cell["seeds"] > 1 else ""
-            out.append(f"{cell['accuracy']:.1f}{spread} ({paper:.1f}){mark}")
+            out.append(f"{cell['accuracy']:.1f}{spread} ({'-' if paper is None else f'{paper:.1f}'}){mark}")
         lines.append(("| " + " | ".join(out) + " |") if markdown else "  ".join(f"{x:>19}" for x in out))
     walls = {}
     for res in results:
@@ -159,7 +175,7 @@ def plot_figure(name: str, cells: dict, path: Path, preset: str) -> None:
     fig, ax = plt.subplots(figsize=(7.0, 4.4), dpi=100)
     rows = [int(r) for r in t["rows"]]
     for i, c in enumerate(str(c) for c in t["columns"]):
-        xs = [r for r in rows if (name, c, r) in cells]
+        xs = sorted(k[2] for k in cells if k[0] == name and k[1] == c)
         if not xs:
             continue
         line, = ax.plot(xs, [cells[(name, c, r)]["accuracy"] for r in xs], marker="o", ms=3, label=f"{c} ours")
@@ -176,6 +192,23 @@ def plot_figure(name: str, cells: dict, path: Path, preset: str) -> None:
     plt.close(fig)
 
 
+def _names(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("name at least one column")
+    return names
+
+
+def _episode_counts(text: str) -> list[int]:
+    try:
+        counts = sorted({int(n) for n in text.split(",") if n.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"episode counts separated by commas, got {text!r}") from None
+    if not counts or counts[0] < 1:
+        raise argparse.ArgumentTypeError(f"positive episode counts, got {text!r}")
+    return counts
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="Reproduce Tables II-IV of the paper (test accuracy vs episodes).")
     parser.add_argument("--table", default="all", choices=["II", "III", "IV", "all"])
@@ -184,11 +217,19 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help=f"first {QUICK_ROWS} rows, at most {QUICK_SEEDS} seeds, "
                         f"{QUICK_TEST_EPISODES} test episodes: a smoke run")
     parser.add_argument("--test-episodes", type=int, default=1000)
-    parser.add_argument("--jobs", type=int, default=1, help="multiprocessing: training runs in parallel (one core each)")
+    parser.add_argument("--columns", type=_names, default=None, metavar="C,C,...",
+                        help="only these columns of the table(s) (e.g. 2,random; default: all)")
+    parser.add_argument("--rows", type=_episode_counts, default=None, metavar="N,N,...",
+                        help="test at these episode counts instead of the table's rows, the last being the "
+                        "training budget (e.g. 100,200 for a test; the paper has no value beside them)")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="training runs in parallel, one core each (default: 1; with --backend ray, the CPUs "
+                        "of the local Ray, default all of this machine's)")
     parser.add_argument("--backend", choices=("multiprocessing", "ray"), default="multiprocessing",
                         help="where jobs run: worker processes here (default) or Ray tasks (one CPU each)")
     parser.add_argument("--address", default=None,
-                        help="ray: the cluster to run on (e.g. ray://head:10001 or auto); default: a local Ray")
+                        help="ray: the cluster to run on (head:6379, ray://head:10001, or auto: the one `ray start` "
+                        "started on this machine); default: $RAY_ADDRESS, else a Ray of its own here")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default=None, help="output folder (default docs/results/<preset>, or runs/quick-... in quick mode)")
     args = parser.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
@@ -199,12 +240,39 @@ def main(argv=None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     tables = ["II", "III", "IV"] if args.table == "all" else [args.table]
+    if args.columns is not None:
+        known = {str(c) for name in tables for c in paper_tables()[name]["columns"]}
+        unknown = [c for c in args.columns if c not in known]
+        if unknown:
+            parser.error(f"--columns: no column {', '.join(unknown)} in table {', '.join(tables)} "
+                         f"(its columns: {', '.join(sorted(known))})")
+    if args.backend == "ray" and args.jobs is not None and args.jobs < 1:
+        parser.error(f"--jobs: a local Ray needs at least 1 CPU, got {args.jobs}")
+    if args.address and args.backend != "ray":
+        parser.error("--address is the Ray cluster's: use it with --backend ray")
+    if args.backend == "ray":
+        try:
+            import_ray()
+        except RayMissing as exc:   # before anything is written
+            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:   # importing Ray takes a moment
+            print("\nreproduce: stopped before any job started", file=sys.stderr)
+            return 130
+        cluster = args.address or os.environ.get("RAY_ADDRESS")
+        where = (f"Ray tasks of one CPU on the cluster at {cluster}" if cluster else
+                 f"Ray tasks of one CPU on a local Ray of {args.jobs or os.cpu_count()} CPU(s)")
+    else:
+        args.jobs = 1 if args.jobs is None else args.jobs
+        where = f"{args.jobs} run(s) in parallel"
     test_episodes = QUICK_TEST_EPISODES if args.quick else args.test_episodes
-    jobs = make_jobs(tables, args.preset, args.seeds, args.quick, test_episodes, args.device)
+    jobs = make_jobs(tables, args.preset, args.seeds, args.quick, test_episodes, args.device,
+                     columns=args.columns, rows=args.rows)
     out = Path(args.out or (f"runs/quick-{args.preset}" if args.quick else f"docs/results/{args.preset}"))
     out.mkdir(parents=True, exist_ok=True)
     command = "ros2 run gridnav_agent reproduce " + " ".join(sys.argv[1:] if argv is None else argv)
-    print(f"{len(jobs)} training runs ({', '.join(tables)}), preset {args.preset}, {args.jobs} at a time", flush=True)
+    at_a_time = f"{args.jobs} at a time" if args.backend != "ray" else where
+    print(f"{len(jobs)} training runs ({', '.join(tables)}), preset {args.preset}, {at_a_time}", flush=True)
 
     start = time.time()
     results, todo = finished_results(jobs, out)
@@ -224,9 +292,12 @@ def main(argv=None) -> int:
 
     try:
         if args.backend == "ray":
-            run_on_ray(todo, on_result, args.address)
+            run_on_ray(todo, on_result, args.address, args.jobs)
         else:
             run_locally(todo, on_result, args.jobs)
+    except RayStartError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"\nreproduce: stopped; {len(results)} of {len(jobs)} jobs are saved in {out / 'jobs'} and a rerun "
               "continues from there", file=sys.stderr)
@@ -240,7 +311,7 @@ def main(argv=None) -> int:
               f"Test accuracy (%) of preset `{args.preset}`, with the paper's value in brackets; ▼ marks a cell "
               f"below the paper. Test episodes per evaluation: {test_episodes}, on seeds never used in training.", "",
               render_table(name, cells, results, markdown=True), "",
-              f"Command: `{command}`  ", f"Machine: {machine}; {args.jobs} run(s) in parallel; "
+              f"Command: `{command}`  ", f"Machine: {machine}; {where}; "
               f"finished {time.strftime('%Y-%m-%d %H:%M')} after {time.time() - start:.0f} s in all.", "",
               f"![Table {name}](table_{name}.png)", ""]
         (out / f"table_{name}.md").write_text("\n".join(md))
@@ -291,18 +362,20 @@ def _run_or_error(job: Job) -> tuple[Job, dict | None, str | None]:
         return job, None, f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
 
 
-def run_locally(jobs: Iterable[Job], on_result: Report, parallel: int) -> None:
-    """The default backend: ``parallel`` worker processes (spawned, one CPU each), or this one."""
+def run_locally(jobs: Iterable[Job], on_result: Report, parallel: int,
+                runner: Callable[[Job], tuple] = _run_or_error) -> None:
+    """The default backend: ``parallel`` worker processes (spawned, one CPU each), or this one.
+    (``runner``, a module-level function, stands in for a job's run: benchmarks time it.)"""
     jobs = list(jobs)
     if parallel > 1 and len(jobs) > 1:
         # Workers ignore Ctrl-C (the terminal sends it to the whole process group): this process
         # handles it, once, and the pool is terminated on the way out.
         with mp.get_context("spawn").Pool(min(parallel, len(jobs)), initializer=_ignore_sigint) as pool:
-            for job, res, error in pool.imap_unordered(_run_or_error, jobs):
+            for job, res, error in pool.imap_unordered(runner, jobs):
                 on_result(job, res, error)
     else:
         for job in jobs:
-            on_result(*_run_or_error(job))
+            on_result(*runner(job))
 
 
 def _ignore_sigint() -> None:
@@ -310,29 +383,103 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_on_ray(jobs: Iterable[Job], on_result: Report, address: str | None = None) -> None:
-    """Every job as a Ray task of one CPU, on a local Ray (default) or the cluster at ``address``."""
+class RayMissing(RuntimeError):
+    """``--backend ray`` where Ray cannot be imported."""
+
+
+class RayStartError(RuntimeError):
+    """Ray is there but no Ray could be started or reached (a wrong ``--address``, no room)."""
+
+
+def import_ray():
+    """The ``ray`` module, imported here only: no other path of gridnav loads it."""
     try:
         import ray
-    except ImportError:
-        raise SystemExit("reproduce: error: --backend ray needs Ray: pip install -r requirements-ray.txt "
-                         "(make test-ray installs it)") from None
-    jobs = list(jobs)
-    ray.init(address=address or None, include_dashboard=False, log_to_driver=False,
-             ignore_reinit_error=True)
+    except ImportError as exc:
+        raise RayMissing(f"--backend ray needs Ray, which this Python cannot import ({exc}): "
+                         "pip install -r requirements-ray.txt (make test-ray installs it into .venv)") from None
+    return ray
+
+
+# A local Ray's object store holds only the jobs and their results (a few kB each): a small
+# one leaves the machine's memory to training (Ray's own default takes 30% of it).
+LOCAL_OBJECT_STORE_BYTES = 128 * 1024 * 1024
+
+
+def start_ray(address: str | None = None, cpus: int | None = None):
+    """Ray started quietly: a local one of ``cpus`` CPUs (default: all of this machine's), or a
+    connection to the cluster at ``address`` (or at $RAY_ADDRESS). Returns the ``ray`` module."""
+    ray = import_ray()
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")   # no usage report from a training script
+    kwargs = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
+              "configure_logging": True}
+    address = address or os.environ.get("RAY_ADDRESS") or None   # where `ray job submit` points a driver
+    if address:
+        _check_reachable(address)
+        kwargs["address"] = address
+    else:   # "local": a Ray of our own, never one some other Ray left in /tmp/ray/ray_current_cluster
+        kwargs.update(address="local", num_cpus=cpus or os.cpu_count(), object_store_memory=LOCAL_OBJECT_STORE_BYTES)
     try:
-        task = ray.remote(num_cpus=1)(_run_or_error)
+        ray.init(**kwargs)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:   # ConnectionError, ValueError, RuntimeError: Ray's own wording says why
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise RayStartError(f"could not {'reach the Ray cluster at ' + address if address else 'start a local Ray'}"
+                            f": {first}") from None
+    return ray
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """A ``host:port`` (or ``ray://host:port``) where nothing answers is refused at once: Ray
+    itself would retry for minutes. ``auto``, ``local`` and other forms are left to Ray."""
+    import re
+    import socket
+    m = re.fullmatch(r"(?:ray://)?\[?([\w.:-]+?)\]?:(\d+)", address.strip())
+    if not m:
+        return
+    try:
+        socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout).close()
+    except OSError as exc:
+        raise RayStartError(f"could not reach the Ray cluster at {address}: nothing answers there "
+                            f"({exc.strerror or exc})") from None
+
+
+def run_on_ray(jobs: Iterable[Job], on_result: Report, address: str | None = None, cpus: int | None = None,
+               runner: Callable[[Job], tuple] = _run_or_error) -> None:
+    """Every job as a Ray task of one CPU, on a local Ray of ``cpus`` CPUs (default) or the cluster
+    at ``address``. ``on_result`` is called for each job the moment its task ends (any order). A
+    Ray already started in this process (a benchmark, a notebook) is used and left running;
+    one started here is shut down at the end, on Ctrl-C too, with the tasks still queued."""
+    jobs = list(jobs)
+    if not jobs:
+        return
+    ray = import_ray()
+    owned = not ray.is_initialized()
+    if owned:
+        start_ray(address, cpus)
+    pending: dict = {}
+    try:
+        task = ray.remote(num_cpus=1)(runner)
         pending = {task.remote(job): job for job in jobs}
         while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(ready[0])
-            try:
-                _, res, error = ray.get(ready[0])
-            except ray.exceptions.RayError as exc:   # the worker died (out of memory, a lost node)
-                res, error = None, f"Ray: {str(exc).splitlines()[0]}"
-            on_result(job, res, error)
+            # A short timeout keeps this loop where Ctrl-C lands (a long wait blocks in Ray's core).
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+            for ref in ready:
+                job = pending.pop(ref)
+                try:
+                    _, res, error = ray.get(ref)
+                except ray.exceptions.RayError as exc:   # the worker died (out of memory, a lost node)
+                    res, error = None, f"Ray: {(str(exc).strip().splitlines() or [type(exc).__name__])[0]}"
+                on_result(job, res, error)
     finally:
-        ray.shutdown()
+        for ref in pending:   # stopped early: what is queued or running goes too (on a cluster as well)
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:
+                pass
+        if owned:
+            ray.shutdown()
 
 
 def _report(res: dict, done: int, total: int, start: float) -> None:
