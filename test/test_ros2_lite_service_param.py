@@ -39,6 +39,8 @@ def failed(out, status: int) -> str:
     """The one line of a failed command (a usage mistake adds the verb's usage after it)."""
     assert out.returncode == status, (out.args, out.returncode, out.stderr)
     text = out.stderr.split("\nusage: ")[0] if status == 2 else out.stderr
+    # A call made before discovery has seen the service first says it is waiting: a status line, not the error.
+    text = "".join(line for line in text.splitlines(keepends=True) if not line.startswith("waiting for service "))
     assert "Traceback" not in out.stderr and text.strip().count("\n") == 0, out.stderr
     return text.strip()
 

@@ -129,7 +129,7 @@ def test_the_trainer_learns_and_tests_under_the_rule_it_was_given(tmp_path):
     from gridnav_agent.trainer import RunSettings, Trainer
     t = Trainer(RunSettings(episodes=100, preset="paper", eval_every=0, test_episodes=20, run_dir=str(tmp_path),
                             tensorboard=False, diagonal_past_obstacle="collide"))
-    assert t.spec.diagonal_past_obstacle == "collide" and t.venv.spec is t.spec
+    assert t.spec.diagonal_past_obstacle == "collide" and all(w.venv.spec is t.spec for w in t.worlds)
     while not t.done:
         t.train_for(5)
     assert load_policy(t.finish()).metadata["grid"]["diagonal_past_obstacle"] == "collide"
