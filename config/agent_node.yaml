@@ -1,8 +1,10 @@
 # Parameters of the agent node (`ros2 run gridnav_agent agent`).
 /agent:
   ros__parameters:
-    mode: infer               # infer: act greedily with `policy`; train: online ε-greedy Q-learning
-    policy: ""                # checkpoint to act with / to start learning from ("" in train mode: random weights)
+    mode: infer               # infer: act greedily with `policy`; train: online ε-greedy Q-learning;
+                              # follow: ε-greedy with a fleet learner's newest weights (docs/fleet.md)
+    policy: ""                # checkpoint to act with / to start learning from ("" in train mode: random weights;
+                              # in follow mode: wait for the learner's)
     preset: fast              # learner preset (agent.yaml) for random weights and for the learning numbers
     run_dir: runs/online      # train mode: checkpoints/ and policy.pt go here
     state_timeout: 0.5        # s: a grid state older than this is never acted on
@@ -21,3 +23,6 @@
     checkpoint_every: 50      # real training episodes between checkpoints
     seed: 0
     device: cpu
+    # follow mode: the exploration numbers above apply, the learning ones do not (the learner learns).
+    learner_namespace: "/"    # namespace of the fleet learner: its weights come on <it>/learner/weights
+    diagnostics_period_s: 1.0 # s between two /diagnostics reports (mode, episode, state-to-action time); 0 = none

@@ -198,7 +198,7 @@ def test_a_checkpoint_without_metadata_is_refused_in_train_mode(domain_id, tmp_p
     ("state_timeout:=-1.0", "state_timeout must be a positive number of seconds, got -1.0"),
     ("move_timeout:=0.0", "move_timeout must be a positive number of seconds, got 0.0"),
     ("state_delay:=-0.5", "state_delay must be a number of seconds >= 0"),
-    ("mode:=drive", "mode must be infer or train, got 'drive'"),
+    ("mode:=drive", "mode must be infer, train or follow, got 'drive'"),
 ])
 def test_bad_agent_parameters_are_named(domain_id, tmp_path, param, message, policy_file):
     res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={policy_file}", "-p", param],

@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         # Each package installs its own config files (gridnav_core.config finds them there).
-        ("share/" + PACKAGE + "/config", ["../../config/agent.yaml", "../../config/agent_node.yaml", "../../config/trainer.yaml", "../../config/paper_tables.yaml"]),
+        ("share/" + PACKAGE + "/config", ["../../config/agent.yaml", "../../config/agent_node.yaml", "../../config/learner.yaml", "../../config/trainer.yaml", "../../config/paper_tables.yaml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.
@@ -24,6 +24,7 @@ setup(
             "trainer = gridnav_agent.trainer_node:main",
             "reproduce = gridnav_agent.reproduce:main",
             "agent = gridnav_agent.agent_node:main",
+            "learner = gridnav_agent.learner_node:main",
             "evaluate = gridnav_agent.evaluate_cli:main",
             "learn_offline = gridnav_agent.offline:main",
             "transfer = gridnav_agent.moved:transfer",

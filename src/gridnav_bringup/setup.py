@@ -17,7 +17,7 @@ setup(
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="gridnav developers",
-    description="Starts gridnav: the whole graph (bringup), the quickstart of make run, and the transfer experiment, through one process-supervision module.",
+    description="Starts gridnav: the whole graph (bringup), the quickstart of make run, the transfer experiment and the fleet, through one process-supervision module.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -25,6 +25,7 @@ setup(
             "transfer = gridnav_bringup.transfer:main",
             "quickstart = gridnav_bringup.quickstart:main",
             "drill = gridnav_bringup.drill:main",
+            "fleet = gridnav_bringup.fleet:main",
         ],
     },
 )

@@ -2,11 +2,16 @@
 
     ros2 run gridnav_agent agent --ros-args -p policy:=runs/fast/policy.pt
     ros2 run gridnav_agent agent --ros-args -p mode:=train -p policy:=runs/fast/policy.pt -p run_dir:=runs/real
+    ros2 run gridnav_agent agent --ros-args -r __ns:=/robot1 -p mode:=follow -p policy:=runs/fast/policy.pt
 
 Reads ``grid_state`` and ``move_done`` (the robot's count of finished moves);
 publishes ``action`` (0..7) and ``agent/episode`` (one JSON object per episode
 the agent saw end). In train mode, ``agent/set_learning`` switches between
 learning with exploration (true) and greedy testing without learning (false).
+In follow mode (a fleet, docs/fleet.md) the agent explores the same way but does not learn:
+it swaps in the newest weights of the fleet learner (``learner/weights`` in the namespace
+``learner_namespace``), refuses weights that do not fit its network, and keeps driving on
+the weights it has while the learner is away.
 Types and QoS: :mod:`gridnav_core.interfaces`. The node never imports the
 simulator: its logic is :mod:`gridnav_agent.online`.
 """
@@ -22,11 +27,12 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String, UInt8
 
-from gridnav_core import interfaces as ifc, transitions
+from gridnav_core import composition, diagnostics, interfaces as ifc, transitions
 from gridnav_core import node as plumbing
 from gridnav_core.gridworld import GridSpec
 
-from . import checkpoint
+from . import checkpoint, weights as wmsg
+from .fleet import Follower
 from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
 from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
@@ -34,8 +40,9 @@ from .policy import check_serves, load_network, load_policy
 from .presets import NetworkSpec, load_preset
 
 DESCRIPTIONS = {
-    "mode": "infer (greedy with the policy) | train (online ε-greedy Q-learning)",
-    "policy": "checkpoint to act with, or to start learning from ('' in train mode: random weights)",
+    "mode": "infer (greedy with the policy) | train (online ε-greedy Q-learning) | follow (a fleet learner's weights)",
+    "policy": "checkpoint to act with, or to start learning from ('' in train mode: random weights; "
+              "in follow mode: wait for the learner's)",
     "preset": "learner preset of config/agent.yaml for random weights and the learning numbers",
     "run_dir": "train mode: where checkpoints and policy.pt go",
     "state_timeout": "s; a grid state older than this is never acted on",
@@ -52,6 +59,8 @@ DESCRIPTIONS = {
     "checkpoint_every": "train mode: training episodes between checkpoints",
     "seed": "train mode: seed of exploration and replay",
     "device": "torch device",
+    "learner_namespace": "follow mode: the namespace of the fleet learner whose learner/weights the agent takes",
+    "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 UPDATES_PER_TICK = 4   # gradient steps per 20 ms tick: learning never starves the callbacks
 
@@ -65,6 +74,7 @@ class AgentNode(Node):
         self.spec = GridSpec.from_config()
         self.gate = StepGate(p.state_timeout, p.move_timeout, p.state_delay)
         self.online: OnlineLearner | None = None
+        self.follower: Follower | None = None
         try:
             if p.mode == "infer":
                 if not p.policy:
@@ -72,6 +82,9 @@ class AgentNode(Node):
                                                  "`ros2 run gridnav_agent trainer`)")
                 self.policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols)
                 self.metadata = self.policy.metadata
+                charge = False
+            elif p.mode == "follow":
+                self._setup_follow(p)
                 charge = False
             else:
                 self._setup_training(p)
@@ -89,20 +102,33 @@ class AgentNode(Node):
         states = self.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, self._on_state,
                                           ifc.GRID_STATE.sub_qos())
         self.state_topic = states.topic_name
+        # In a composed process (a container with perception) the state comes as an array.
+        self._detach = composition.attach(self.state_topic, self._on_state_array)
         self.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, self._on_move_done,
                                  ifc.MOVE_DONE.sub_qos())
+        if self.follower is not None:
+            self._weights_data: bytes | None = None
+            self.create_subscription(ifc.WEIGHTS.msg_type, ifc.WEIGHTS.absolute(p.learner_namespace),
+                                     self._on_weights, ifc.WEIGHTS.sub_qos())
         self.create_timer(0.02, self._on_tick)
-        if self.online is not None:
+        if self.online is not None or self.follower is not None:
             self.create_service(ifc.SET_LEARNING.srv_type, ifc.SET_LEARNING.name, self._on_set_learning)
         self.paused = False
         self.create_service(ifc.AGENT_PAUSE.srv_type, ifc.AGENT_PAUSE.name, self._on_pause)
-        self.get_logger().info(f"{p.mode} mode with {self.metadata.get('network_shape')} "
-                               f"({p.policy or 'random weights'}); waiting for /grid_state and /move_done")
+        self.actions = 0
+        self._latencies: list[float] = []   # s from each state's publication to its action, since the last report
+        plumbing.publish_diagnostics(self, p.diagnostics_period_s, self._report)
+        if self.follower is not None and not self.follower.ready:
+            self.get_logger().info(f"follow mode: waiting for weights on {ifc.WEIGHTS.absolute(p.learner_namespace)}")
+        else:
+            self.get_logger().info(f"{p.mode} mode with {self.metadata.get('network_shape')} "
+                                   f"({p.policy or 'random weights'}); waiting for /grid_state and /move_done")
 
     @staticmethod
     def _check(p) -> None:
         name = "agent"
-        plumbing.require(p.mode in ("infer", "train"), name, f"mode must be infer or train, got {p.mode!r}")
+        plumbing.require(p.mode in ("infer", "train", "follow"), name,
+                         f"mode must be infer, train or follow, got {p.mode!r}")
         for key in ("state_timeout", "move_timeout"):
             value = getattr(p, key)
             plumbing.require(math.isfinite(value) and value > 0, name,
@@ -139,20 +165,55 @@ class AgentNode(Node):
             p.learning_starts, p.updates_per_move, p.checkpoint_every, p.seed), featurize)
         self.run_dir = Path(p.run_dir)
 
+    def _setup_follow(self, p) -> None:
+        policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols) if p.policy else None
+        self.metadata = policy.metadata if policy is not None else {}
+        self.follower = Follower(self.spec, p.epsilon_start, p.epsilon_end, p.epsilon_decay_episodes, p.seed,
+                                 policy, p.device)
+        self.weights_throttle = plumbing.LogThrottle(10.0)
+
     # -------------------------------------------------------------- callbacks
+    def _on_weights(self, msg) -> None:
+        self._weights_data = bytes(msg.data)   # read at the next tick, between moves' decisions
+
+    def _swap_weights(self) -> None:
+        data, self._weights_data = self._weights_data, None
+        f = self.follower
+        before = f.version
+        try:
+            if f.offer(data):
+                self.metadata = f.policy.metadata
+                text = f"weights version {f.version} of learner run {f.run:x}"
+                if before == 0:
+                    self.get_logger().info(f"took {text} ({self.metadata.get('network_shape')})")
+                else:
+                    plumbing.throttled(self, self.weights_throttle, "swap", f"swapped in {text}")
+        except wmsg.WeightsError as exc:
+            plumbing.throttled(self, self.weights_throttle, "refused",
+                               f"refused weights from the learner: {exc}; driving on the weights it has", error=True)
+
     def _on_move_done(self, msg) -> None:
         self.gate.on_move_done(int(msg.data), time.monotonic())
 
     def _on_state(self, msg, info=None) -> None:
+        if composition.offered(self.state_topic):
+            return   # a node of this process hands the same states over as arrays (_on_state_array)
         spec = self.spec
         try:
             bits = ifc.read_state(msg, spec.rows, spec.cols, spec.bits_per_cell)
         except ifc.StateError as exc:
             self.get_logger().error(f"{self.state_topic} {exc}; ignored", throttle_duration_sec=5.0)
             return
-        now = time.monotonic()
         # The state's age counts from when it was published, not from when this callback ran.
-        sent_ns = info.get("source_timestamp") if isinstance(info, dict) else None
+        self._take_state(bits, info.get("source_timestamp") if isinstance(info, dict) else None)
+
+    def _on_state_array(self, bits: np.ndarray, sent_ns: int) -> None:
+        if bits.shape != (self.spec.n_features,):
+            raise ValueError(f"a state of {bits.shape} for a {self.spec.rows}x{self.spec.cols} arena")
+        self._take_state(np.array(bits, dtype=np.uint8), sent_ns)   # its own copy: it outlives the call
+
+    def _take_state(self, bits: np.ndarray, sent_ns: int | None) -> None:
+        now = time.monotonic()
         age = max(0.0, time.time() - sent_ns * 1e-9) if sent_ns else 0.0
         self._state, self._state_time = bits, now - age
         # Act the moment the awaited state arrives: this is the latency-critical path of the loop
@@ -165,6 +226,8 @@ class AgentNode(Node):
             self.tracker.abandon_move()
             self.get_logger().warning(f"no /move_done within {self.p.move_timeout} s of the last action; "
                                       "acting on the next fresh state", throttle_duration_sec=5.0)
+        if self.follower is not None and self._weights_data is not None:
+            self._swap_weights()
         if self.online is not None:
             self.online.update_some(UPDATES_PER_TICK)
 
@@ -177,7 +240,7 @@ class AgentNode(Node):
         return response
 
     def _on_set_learning(self, request, response):
-        self.online.explore = bool(request.data)
+        (self.online or self.follower).explore = bool(request.data)
         response.success = True
         response.message = "learning with exploration" if request.data else "greedy, not learning"
         self.get_logger().info(response.message)
@@ -189,6 +252,8 @@ class AgentNode(Node):
         # Paused: pictures are left unread, so the first one after the release is scored and acted on.
         if self.paused or self._state is None or not self.gate.may_act(self._state_time, now):
             return
+        if self.follower is not None and not self.follower.ready:
+            return   # no weights yet: the learner's come on learner/weights
         obs = self._state.astype(np.float32)
         self._state = None  # each state is used once
         transition, summary, may_act = self.tracker.observe(obs)
@@ -203,6 +268,8 @@ class AgentNode(Node):
             return
         if self.online is not None:
             action, q = self.online.act_with_values(obs)
+        elif self.follower is not None:
+            action, q = self.follower.act_with_values(obs)
         else:
             q = self.policy.q_values(obs[None])[0]
             action = int(q.argmax())
@@ -210,6 +277,8 @@ class AgentNode(Node):
         self.tracker.acted(obs, action)
         self.gate.sent(now)
         self.action_pub.publish(UInt8(data=action))
+        self.actions += 1
+        self._latencies.append(time.monotonic() - self._state_time)
 
     def _q_message(self, q):
         from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
@@ -224,13 +293,37 @@ class AgentNode(Node):
         if self.online is not None:
             learning, epsilon = self.online.explore, self.online.epsilon  # what this episode ran with
             checkpoint_due = self.online.episode_ended()
-            info.update(learning=learning, epsilon=round(epsilon, 4),
-                        training_episodes=self.online.episodes, transitions=self.online.transitions)
+            info.update(learning=learning, epsilon=round(epsilon, 4), training_episodes=self.online.episodes,
+                        transitions=self.online.transitions, updates=self.online.learner.updates)
             if checkpoint_due:
                 self._save(self.run_dir / "checkpoints" / f"real_episode_{self.online.episodes:05d}.pt")
                 self._save(self.run_dir / "policy.pt")
+        elif self.follower is not None:
+            f = self.follower
+            info.update(learning=f.explore, epsilon=round(f.epsilon, 4), weights_version=f.version,
+                        weights_run=f"{f.run:x}" if f.run is not None else None)
+            f.episode_ended()
+            info["training_episodes"] = f.episodes
         self.episode_pub.publish(String(data=json.dumps(info)))
         self.get_logger().info(f"episode {summary.index}: {summary.outcome} after {summary.steps} moves")
+
+    def _report(self) -> diagnostics.Status:
+        latencies, self._latencies = self._latencies, []
+        values = {"mode": self.p.mode, "episode": self.tracker.episode, "steps": self.tracker.steps,
+                  "actions": self.actions, "paused": self.paused,
+                  "state to action ms": round(1000 * latencies[-1], 3) if latencies else None,
+                  "state to action max ms": round(1000 * max(latencies), 3) if latencies else None}
+        learner = self.online or self.follower
+        if learner is not None:
+            values.update(learning=learner.explore, epsilon=learner.epsilon)
+        if self.follower is not None:
+            values["weights version"] = self.follower.version
+        level, message = diagnostics.OK, f"episode {self.tracker.episode}, {self.actions} actions"
+        if self.follower is not None and not self.follower.ready:
+            level, message = diagnostics.WARN, "waiting for the fleet learner's weights"
+        elif self.paused:
+            level, message = diagnostics.WARN, "paused"
+        return diagnostics.status(self.get_name(), level, message, values)
 
     def _save(self, path: Path) -> None:
         o = self.online
@@ -240,6 +333,7 @@ class AgentNode(Node):
         checkpoint.save(path, o.learner.online.state_dict(), meta)
 
     def close(self) -> None:
+        self._detach()
         if self.online is not None and self.online.transitions:
             self._save(self.run_dir / "policy.pt")
 

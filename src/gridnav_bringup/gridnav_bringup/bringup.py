@@ -2,6 +2,7 @@
 
     ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical] [--mode serial|direct]
                                      [--policy PATH] [--time-scale K] [--domain-id D] [--config FILE]
+                                     [--namespace /robot1]
 
 By default: the sim in serial mode, perception, the agent in infer mode with
 the newest ``runs/*/policy.pt`` under the current folder, and the Firebird
@@ -61,6 +62,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="run the world K times faster (the bridge's durations are divided by K)")
     ap.add_argument("--domain-id", type=int, dest="domain_id", help="ROS_DOMAIN_ID for every process")
     ap.add_argument("--config", help=f"the bringup file (default: config/{BRINGUP_FILE})")
+    ap.add_argument("--namespace", default="",
+                    help="run the whole graph under this namespace (/robot1: /robot1/grid_state, ...), "
+                         "e.g. one robot of a fleet (docs/fleet.md)")
     args = ap.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         ap.error("--episodes must be at least 1")
@@ -68,6 +72,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error("--time-scale must be positive")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         ap.error("--domain-id must be in 0..232")
+    if args.namespace and not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", args.namespace):
+        ap.error(f"--namespace {args.namespace!r} is not a ROS namespace (like /robot1)")
+    args.namespace = "/" + args.namespace.strip("/") if args.namespace else ""
     return args
 
 
@@ -159,13 +166,14 @@ class Child:
     """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
     def __init__(self, spec: dict, params_file: Path, env: dict, out, lock: threading.Lock, width: int,
-                 params: dict | None = None):
+                 params: dict | None = None, namespace: str = ""):
         self.name = spec["name"]
         self.params = dict(params or {})
         self.port: str | None = None
         self.port_seen = threading.Event()
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
-        self.process = supervise.Process(spec["argv"] + ["--ros-args", "--params-file", str(params_file)],
+        ns = ["-r", f"__ns:={namespace}"] if namespace else []
+        self.process = supervise.Process(spec["argv"] + ["--ros-args", "--params-file", str(params_file), *ns],
                                          name=self.name, env=env, on_line=self._line)
         self.proc = self.process.proc
 
@@ -253,7 +261,8 @@ class Bringup:
                         return
                 params = {k: (port if v == "{serial_port}" else v) for k, v in params.items()}
             params_file = supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
-            child = Child(dict(spec), params_file, env, self.out, self.lock, width, params)
+            child = Child(dict(spec), params_file, env, self.out, self.lock, width, params,
+                          getattr(self.args, "namespace", ""))
             self.children.append(child)
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             self.say(f"started {spec['name']} (pid {child.proc.pid}): {Path(spec['argv'][0]).name}"
@@ -281,7 +290,7 @@ class Bringup:
 
         domain = env.get("ROS_DOMAIN_ID")
         context = new_context(int(domain) if domain else None)
-        node = rclpy.create_node("bringup", context=context)
+        node = rclpy.create_node("bringup", context=context, namespace=getattr(self.args, "namespace", "") or None)
         node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.name, self._on_episode,
                                  ifc.SIM_EPISODE.sub_qos())
         executor = SingleThreadedExecutor(context=context)

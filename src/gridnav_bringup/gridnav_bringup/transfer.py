@@ -66,7 +66,8 @@ def schedule_for(budget: int, test_every: int, test_episodes: int) -> list:
 class Referee:
     """A node on one condition's domain: resets episodes, switches learning, reads outcomes."""
 
-    def __init__(self, domain: int, name: str):
+    def __init__(self, domain: int, name: str, namespace: str = ""):
+        """``namespace``: the graph's (a robot of a fleet: ``/robot1``); "" the root."""
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
@@ -76,12 +77,12 @@ class Referee:
         self.episodes: list[dict] = []
         self.agent_episodes: list[dict] = []
         self.cond = threading.Condition()
-        self.node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.name, self._on_episode,
+        self.node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.absolute(namespace), self._on_episode,
                                       ifc.SIM_EPISODE.sub_qos())
-        self.node.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.name, self._on_agent_episode,
-                                      ifc.AGENT_EPISODE.sub_qos())
-        self.reset_client = self.node.create_client(self.Trigger, ifc.RESET.name)
-        self.learning_client = self.node.create_client(self.SetBool, ifc.SET_LEARNING.name)
+        self.node.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.absolute(namespace),
+                                      self._on_agent_episode, ifc.AGENT_EPISODE.sub_qos())
+        self.reset_client = self.node.create_client(self.Trigger, ifc.RESET.absolute(namespace))
+        self.learning_client = self.node.create_client(self.SetBool, ifc.SET_LEARNING.absolute(namespace))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         threading.Thread(target=self._spin, daemon=True).start()
@@ -126,41 +127,65 @@ class Referee:
                     return None, None
                 self.cond.wait(min(left, 0.2))
             outcome = self.episodes[-1]
+            # The agent's report of this episode: one since the reset that saw an end, else the next
+            # one to come. The report of the episode before can come after the reset: "unseen", when
+            # the reset came before the agent saw that end (the sim's first episode, started before
+            # the referee, always); taking it for this one's would reset this one before its end
+            # was seen too, and every episode after.
+            mine = next((e for e in self.agent_episodes[agent_seen:] if e.get("outcome") != "unseen"), None)
+            after = len(self.agent_episodes)
             deadline = time.monotonic() + see_end
-            while len(self.agent_episodes) == agent_seen and time.monotonic() < deadline and not STOP.is_set():
+            while mine is None and time.monotonic() < deadline and not STOP.is_set():
                 self.cond.wait(min(max(0.0, deadline - time.monotonic()), 0.2))
-            return outcome, (self.agent_episodes[-1] if len(self.agent_episodes) > agent_seen else None)
+                if len(self.agent_episodes) > after:
+                    mine = self.agent_episodes[after]
+            return outcome, mine
 
     def close(self):
         self.rclpy.try_shutdown(context=self.context)
 
 
-def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: float,
-                  on_block=lambda: None) -> None:
+def physical_graph(name: str, agent: dict, seed: int, args, workdir: Path, domain: int | None, namespace: str = "",
+                   sim: dict | None = None, perception: dict | None = None) -> tuple[supervise.Process, Path]:
+    """One bringup graph of the experiments: the sim in serial mode with the physical arena model
+    (scenario dynamic-dynamic, a random obstacle count, episodes started by the referee's /reset),
+    perception, the agent with ``agent`` as its parameters, the Firebird bridge (``args.bridge_aim``),
+    at ``args.time_scale``; under ``namespace`` when given. Returns the process and its log."""
     data = gconfig.load("bringup.yaml")
     data = json.loads(json.dumps(data))  # a private copy
     for entry in data["nodes"]:
         if entry["name"] == "sim":
             entry["parameters"].update(mode="serial", world="physical", scenario="dynamic-dynamic",
-                                       obstacles="random", seed=cond.seed, layout_seed=cond.seed,
+                                       obstacles="random", seed=seed, layout_seed=seed,
                                        auto_reset=False, camera_rate=args.camera_rate)
+            entry["parameters"].update(sim or {})
+        if entry["name"] == "perception" and perception:
+            entry["parameters"] = {**(entry.get("parameters") or {}), **perception}
         if entry["name"] == "agent":
-            entry["parameters"] = dict(cond.agent)
+            entry["parameters"] = dict(agent)
         if entry["name"] == "firebird_bridge" and args.bridge_aim:
             entry["parameters"]["aim"] = args.bridge_aim
-    cfg = workdir / f"bringup-{cond.name}.yaml"
+    cfg = workdir / f"bringup-{name}.yaml"
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
-    log_path = workdir / f"{cond.name}.log"
+    log_path = workdir / f"{name}.log"
     env = dict(os.environ)
+    if getattr(args, "config_dir", None):   # a variant of the whole config folder (fleet: the frame size)
+        env["GRIDNAV_CONFIG_DIR"] = str(args.config_dir)
     if args.arena:  # a variant of the physical arena model: the whole config folder, that one file replaced
         folder = workdir / "config"
         if not folder.exists():
-            shutil.copytree(gconfig.config_dir(), folder)
+            shutil.copytree(env.get("GRIDNAV_CONFIG_DIR") or gconfig.config_dir(), folder)
             shutil.copy(args.arena, folder / "arena.yaml")
         env["GRIDNAV_CONFIG_DIR"] = str(folder)
-    proc = supervise.Process([supervise.find_executable("bringup"), "--config", str(cfg),
-                              "--time-scale", str(args.time_scale), "--domain-id", str(domain)],
-                             name=f"bringup-{cond.name}", env=env, cwd=workdir, log_path=log_path)
+    argv = [supervise.find_executable("bringup"), "--config", str(cfg), "--time-scale", str(args.time_scale)]
+    argv += (["--domain-id", str(domain)] if domain is not None else []) + (["--namespace", namespace] if namespace else [])
+    proc = supervise.Process(argv, name=f"bringup-{name}", env=env, cwd=workdir, log_path=log_path)
+    return proc, log_path
+
+
+def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: float,
+                  on_block=lambda: None) -> None:
+    proc, log_path = physical_graph(cond.name, cond.agent, cond.seed, args, workdir, domain)
     referee = Referee(domain, cond.name)
     print(f"[{cond.name}] graph started (ROS domain {domain}); its log: {log_path}", flush=True)
     episode_timeout = 120.0 / args.time_scale + 60.0
