@@ -161,7 +161,7 @@ def test_the_newest_policy_is_found_and_options_reach_the_sim(tmp_path):
         os.utime(path, (time.time() - age, time.time() - age))
     config_path = bringup_file(tmp_path)
     data = yaml.safe_load(config_path.read_text())
-    data["nodes"][2]["parameters"]["policy"] = "{policy}"
+    next(e for e in data["nodes"] if e["name"] == "agent")["parameters"]["policy"] = "{policy}"
     config_path.write_text(yaml.safe_dump(data))
     args = parse_args(["--config", str(config_path), "--world", "physical", "--time-scale", "2", "--mode", "serial"])
     nodes, settings = plan_graph(args, load_file(args)[1], config_path, tmp_path)

@@ -2,19 +2,25 @@
 
     ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical] [--mode serial|direct]
                                      [--policy PATH] [--time-scale K] [--domain-id D] [--config FILE]
-                                     [--namespace /robot1]
+                                     [--namespace /robot1] [--record DIR] [--foxglove [PORT]]
+                                     [--camera SOURCE --port /dev/ttyUSB0]
 
 By default: the sim in serial mode, perception, the agent in infer mode with
 the newest ``runs/*/policy.pt`` under the current folder, and the Firebird
 bridge on the sim's pseudo-terminal (read from the sim's ``serial port:``
 line). Every node gets its parameters in a temporary ROS parameter file;
-every line it prints comes out prefixed with its name.
+every line it prints comes out prefixed with its name. ``--camera SOURCE
+--port PORT``: the real-robot graph instead, the camera node on SOURCE and
+the bridge on the robot's serial port, no sim. ``--foxglove [PORT]`` adds
+the viz node (RViz topics, a Foxglove WebSocket server); ``--record DIR``
+records the session as a rosbag2 bag (``ros2 bag record``), started first and
+stopped last.
 
 The children are :class:`gridnav_bringup.supervise.Process` es: Ctrl-C
 (SIGINT) or SIGTERM is forwarded to them, they are awaited with a deadline and
 killed if they hang, and they cannot outlive bringup. If a child exits by itself, bringup
 says which and how, stops the rest and exits 1. ``--episodes N`` stops the
-graph after N episodes on /sim/episode, printing each. Exit status: 0 after a
+graph after N episodes on /sim/episode (/agent/episode without the sim), printing each. Exit status: 0 after a
 clean stop, 1 after a failure, 2 for a configuration problem (no policy,
 an unknown executable, a bad file).
 """
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import signal
 import sys
@@ -39,8 +46,16 @@ from . import supervise
 BRINGUP_FILE = "bringup.yaml"
 SIM = "sim"
 BRIDGE = "firebird_bridge"   # the node that holds the robot's serial port
+CAMERA = "camera"            # --camera: the real camera in the sim's place
+VIZ = "viz"                  # --foxglove: the live view
+RECORDER = "recorder"        # --record: ros2 bag record, stopped last
 PORT_LINE = re.compile(r"serial port: (\S+)")
-PLACEHOLDERS = ("{policy}", "{serial_port}")
+# What a recorder prints for each topic it subscribes to: ros2_lite, rosbag2.
+RECORDING_LINE = re.compile(r"\brecording (/\S+) \(|Subscribed to topic '(/[^']+)'")
+PLACEHOLDERS = ("{policy}", "{serial_port}", "{camera}", "{record_dir}")
+ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes", "enabled", "time_scaled",
+              "defaults_file", "ros_args", "pause_service", "record_first"}
+FOXGLOVE_DEFAULT = object()   # --foxglove without a port: the viz node's own
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
               "  then start bringup in the folder that holds runs/, or pass --policy PATH")
@@ -54,7 +69,8 @@ class BringupError(Exception):
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="bringup", description="Start sim, perception, agent and Firebird bridge "
                                  "as separate processes from config/bringup.yaml.")
-    ap.add_argument("--episodes", type=int, default=None, help="stop after N episodes reported on /sim/episode")
+    ap.add_argument("--episodes", type=int, default=None,
+                    help="stop after N episodes reported on /sim/episode (/agent/episode without the sim)")
     ap.add_argument("--world", choices=("grid", "physical"), help="the sim's world")
     ap.add_argument("--mode", choices=("serial", "direct"), help="the sim's mode (direct: no bridge)")
     ap.add_argument("--policy", help="the agent's policy file (default: newest runs/*/policy.pt here)")
@@ -65,6 +81,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--namespace", default="",
                     help="run the whole graph under this namespace (/robot1: /robot1/grid_state, ...), "
                          "e.g. one robot of a fleet (docs/fleet.md)")
+    ap.add_argument("--camera", metavar="SOURCE",
+                    help="the real-robot graph, no sim: the camera node on SOURCE (/dev/video0, an index such as 0, "
+                         "a video file or a stream URL) and the bridge on --port")
+    ap.add_argument("--port", metavar="PORT", help="with --camera: the robot's serial port (/dev/ttyUSB0)")
+    ap.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_DEFAULT, metavar="PORT",
+                    help="also start the viz node: RViz topics and a Foxglove WebSocket server on PORT "
+                         "(default: the viz node's, 8765; -1: any free port)")
+    ap.add_argument("--record", metavar="DIR",
+                    help="record the whole session into the new rosbag2 bag folder DIR (ros2 bag record -a, MCAP)")
     args = ap.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         ap.error("--episodes must be at least 1")
@@ -75,6 +100,18 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.namespace and not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", args.namespace):
         ap.error(f"--namespace {args.namespace!r} is not a ROS namespace (like /robot1)")
     args.namespace = "/" + args.namespace.strip("/") if args.namespace else ""
+    if args.camera is not None:
+        if not args.camera.strip():
+            ap.error("--camera needs a SOURCE: /dev/video0, an index such as 0, a video file or a stream URL")
+        if args.port is None:
+            ap.error("--camera needs --port, the robot's serial port (e.g. /dev/ttyUSB0)")
+        for option, value in (("--world", args.world), ("--mode", args.mode)):
+            if value is not None:
+                ap.error(f"{option} is the sim's option; with --camera there is no sim")
+    elif args.port is not None:
+        ap.error("--port is the real robot's serial port and goes with --camera; the sim makes its own")
+    if args.foxglove not in (None, FOXGLOVE_DEFAULT) and not (args.foxglove == -1 or 1 <= args.foxglove <= 65535):
+        ap.error(f"--foxglove PORT must be a TCP port 1..65535 or -1 (any free port), got {args.foxglove}")
     return args
 
 
@@ -100,8 +137,7 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
     for i, entry in enumerate(data["nodes"]):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise BringupError(f"{path}: node entry {i} must be a mapping with a name")
-        unknown = set(entry) - {"name", "executable", "command", "parameters", "modes", "enabled",
-                                "time_scaled", "defaults_file"}
+        unknown = set(entry) - ENTRY_KEYS
         if unknown:
             raise BringupError(f"{path}: node {entry['name']!r} has unknown keys {sorted(unknown)}")
         if entry["name"] in names:
@@ -109,23 +145,50 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
         names.add(entry["name"])
         if ("executable" in entry) == ("command" in entry):
             raise BringupError(f"{path}: node {entry['name']!r} needs exactly one of executable or command")
+        for key in ("arguments", "record_first"):
+            if not isinstance(entry.get(key, []), list):
+                raise BringupError(f"{path}: node {entry['name']!r}: {key} must be a list")
         entries.append(dict(entry, parameters=dict(entry.get("parameters") or {})))
-    sim = next((e for e in entries if e["name"] == SIM), None)
-    if sim is None:
-        raise BringupError(f"{path}: no node named {SIM!r}; bringup needs the sim")
-    for key, value in (("mode", args.mode), ("world", args.world), ("time_scale", args.time_scale)):
-        if value is not None:
-            sim["parameters"][key] = value
-    sim_defaults = config.ros_parameters("sim.yaml", SIM)
-    mode = sim["parameters"].get("mode", sim_defaults["mode"])
-    scale = float(sim["parameters"].get("time_scale", sim_defaults["time_scale"]))
+    by_name = {e["name"]: e for e in entries}
+    camera = getattr(args, "camera", None)
+    record = getattr(args, "record", None)
+    foxglove = getattr(args, "foxglove", None)
+    for name, option, wanted in ((CAMERA, "--camera", camera is not None), (VIZ, "--foxglove", foxglove is not None),
+                                 (RECORDER, "--record", record is not None)):
+        if wanted:
+            if name not in by_name:
+                raise BringupError(f"{option} needs a node named {name!r} in {path} (see config/{BRINGUP_FILE})")
+            by_name[name]["enabled"] = True
+    sim = by_name.get(SIM)
+    if camera is not None:   # the real robot: the camera takes the sim's place, the bridge the robot's port
+        if sim is not None:
+            sim["enabled"] = False
+        mode = "serial"
+        scale = float(args.time_scale) if args.time_scale is not None else 1.0
+    else:
+        if sim is None or not sim.get("enabled", True):
+            raise BringupError(f"{path}: no node named {SIM!r}; bringup needs the sim (or --camera)")
+        for key, value in (("mode", args.mode), ("world", args.world), ("time_scale", args.time_scale)):
+            if value is not None:
+                sim["parameters"][key] = value
+        sim_defaults = config.ros_parameters("sim.yaml", SIM)
+        mode = sim["parameters"].get("mode", sim_defaults["mode"])
+        scale = float(sim["parameters"].get("time_scale", sim_defaults["time_scale"]))
     if not scale > 0:
         raise BringupError(f"the sim's time_scale must be positive, got {scale}")
+    if foxglove not in (None, FOXGLOVE_DEFAULT):
+        by_name[VIZ]["parameters"]["foxglove_port"] = int(foxglove)
     settings = {"mode": mode, "time_scale": scale,
                 "startup_timeout": float(data.get("startup_timeout", 30.0)),
                 "shutdown_timeout": float(data.get("shutdown_timeout", 10.0)),
                 "domain_id": args.domain_id if args.domain_id is not None else data.get("domain_id")}
     chosen = [e for e in entries if e.get("enabled", True) and mode in e.get("modes", (mode,))]
+    values = {"{camera}": camera, "{record_dir}": None, "{serial_port}": getattr(args, "port", None)}
+    if camera is not None:
+        values["{camera}"] = check_camera(camera, cwd)
+        values["{serial_port}"] = check_port(args.port)
+    if record is not None:
+        values["{record_dir}"] = settings["record_dir"] = str(check_record_dir(record, cwd))
     if any(v == "{policy}" for e in chosen for v in e["parameters"].values()):
         settings["policy"] = resolve_policy(args.policy or data.get("policy"), cwd)
     for e in chosen:
@@ -137,15 +200,75 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
                     raise BringupError(f"node {e['name']!r}: time-scaled parameter {key!r} has no number "
                                        f"(set it in {path} or its defaults_file)")
                 e["parameters"][key] = float(value) / scale
-        for key, value in e["parameters"].items():
+        if not e.get("ros_args", True) and e["parameters"]:
+            raise BringupError(f"{path}: node {e['name']!r} has parameters but ros_args: false (no parameter file)")
+        arguments = [str(a) for a in e.get("arguments", [])]
+        for key, value in [*e["parameters"].items(), *enumerate(arguments)]:
             if value == "{policy}":
-                e["parameters"][key] = str(settings["policy"])
+                value = str(settings["policy"])
+            elif isinstance(value, str) and value in values:
+                if values[value] is None:
+                    if value == "{serial_port}":
+                        continue   # the sim's pseudo-terminal, known once the sim has opened it
+                    raise BringupError(f"node {e['name']!r}: {value} is filled in only with "
+                                       f"{'--camera' if value == '{camera}' else '--record'}")
+                value = values[value]
+            else:
+                continue
+            if isinstance(key, int):
+                arguments[key] = value
+            else:
+                e["parameters"][key] = value
         try:
             e["argv"] = ([supervise.find_executable(e["executable"])] if "executable" in e
-                         else [str(a) for a in e["command"]])
+                         else [str(a) for a in e["command"]]) + arguments
         except supervise.SuperviseError as exc:
             raise BringupError(str(exc)) from None
     return chosen, settings
+
+
+def check_port(port: str) -> str:
+    """The robot's serial port, if it is there and may be opened (a user mistake otherwise)."""
+    path = Path(port)
+    if not path.exists():
+        raise BringupError(f"serial port {port} does not exist (is the robot's adapter plugged in? "
+                           "`ls /dev/serial/by-id/` lists them)")
+    if not os.access(path, os.R_OK | os.W_OK):
+        raise BringupError(f"no permission to open serial port {port} (is this user in group 'dialout'?)")
+    return port
+
+
+def check_camera(source: str, cwd: Path) -> str:
+    """The camera node's ``source`` for SOURCE, if it names a camera or file that is there (a URL is not checked)."""
+    from gridnav_perception.camera import DEVICE, FILE, SourceError, check_file, parse_source
+
+    try:
+        parsed = parse_source(source)
+        if parsed.kind == FILE and not Path(str(parsed.target)).expanduser().is_absolute():
+            source = str(cwd / Path(str(parsed.target)).expanduser())
+            parsed = parse_source(source)
+        check_file(parsed)
+    except SourceError as exc:
+        raise BringupError(f"--camera: {exc}") from None
+    if parsed.kind == DEVICE and sys.platform.startswith("linux"):
+        device = parsed.target if isinstance(parsed.target, str) else f"/dev/video{parsed.target}"
+        if not os.path.exists(device):
+            raise BringupError(f"camera {device} does not exist (unplugged? `ls /dev/video*` lists the cameras)")
+        if not os.access(device, os.R_OK | os.W_OK):
+            raise BringupError(f"no permission to open camera {device} (is this user in group 'video'?)")
+    return source
+
+
+def check_record_dir(folder: str, cwd: Path) -> Path:
+    """Where --record writes: a new folder (an existing empty one is taken, it is removed for the recorder)."""
+    path = Path(folder).expanduser()
+    path = path if path.is_absolute() else cwd / path
+    if path.exists() and not path.is_dir():
+        raise BringupError(f"--record {folder}: exists and is not a folder")
+    if path.is_dir() and any(path.iterdir()):
+        raise BringupError(f"--record {folder}: the folder is not empty; give a new one (a bag is never "
+                           "recorded over another)")
+    return path
 
 
 def resolve_policy(given, cwd: Path) -> Path:
@@ -165,16 +288,17 @@ def resolve_policy(given, cwd: Path) -> Path:
 class Child:
     """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
-    def __init__(self, spec: dict, params_file: Path, env: dict, out, lock: threading.Lock, width: int,
+    def __init__(self, spec: dict, params_file: Path | None, env: dict, out, lock: threading.Lock, width: int,
                  params: dict | None = None, namespace: str = ""):
         self.name = spec["name"]
         self.params = dict(params or {})
         self.port: str | None = None
         self.port_seen = threading.Event()
+        self.recorded: set[str] = set()   # a recorder's topics, from its output
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
-        self.process = supervise.Process(spec["argv"] + ["--ros-args", "--params-file", str(params_file), *ns],
-                                         name=self.name, env=env, on_line=self._line)
+        ros_args = ["--ros-args", "--params-file", str(params_file), *ns] if params_file is not None else []
+        self.process = supervise.Process(spec["argv"] + ros_args, name=self.name, env=env, on_line=self._line)
         self.proc = self.process.proc
 
     def _line(self, line: str) -> None:
@@ -183,6 +307,10 @@ class Child:
             if match:
                 self.port = match.group(1)
                 self.port_seen.set()
+        if self.name == RECORDER:
+            match = RECORDING_LINE.search(line)
+            if match:
+                self.recorded.add(match.group(1) or match.group(2))
         with self._lock:
             self._out.write(self._prefix + line)
             self._out.flush()
@@ -214,7 +342,9 @@ class Bringup:
         self.stop_reason: str | None = None
         self.failed = False
         self.episodes: list[dict] = []
+        self.episode_topic = ifc.SIM_EPISODE
         self._signals = 0
+        self._ros = None   # (context, node, executor): bringup's own node, which hears the episodes
 
     def say(self, text: str) -> None:
         with self.lock:
@@ -238,18 +368,28 @@ class Bringup:
         width = max(len(n["name"]) for n in nodes)
         if "policy" in settings:
             self.say(f"policy {settings['policy']}")
+        if "record_dir" in settings:
+            record_dir = Path(settings["record_dir"])
+            if record_dir.is_dir():
+                record_dir.rmdir()   # empty (plan_graph checked): the recorder makes the bag folder itself
+            self.say(f"recording the session into {record_dir}")
+        # Without the sim, the agent says when an episode ends.
+        self.episode_topic = ifc.SIM_EPISODE if any(n["name"] == SIM for n in nodes) else ifc.AGENT_EPISODE
         with tempfile.TemporaryDirectory(prefix="gridnav-bringup-") as tmp:
             try:
+                self._open_node(env)   # before the children: it hears their first episodes too
                 self._start(nodes, settings, Path(tmp), env, width)
                 if self.stop_reason is None:
-                    self._watch(env)
+                    self._watch()
             finally:
                 self._shutdown(settings["shutdown_timeout"])
+                self._close_node()
         self._summary()
         return 1 if self.failed else 0
 
     def _start(self, nodes, settings, tmp: Path, env, width) -> None:
         port = None
+        held: list[dict] = []
         for spec in nodes:
             if self.stop_reason is not None:
                 return
@@ -260,13 +400,25 @@ class Bringup:
                     if port is None:
                         return
                 params = {k: (port if v == "{serial_port}" else v) for k, v in params.items()}
-            params_file = supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
+            params_file = (supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
+                           if spec.get("ros_args", True) else None)
             child = Child(dict(spec), params_file, env, self.out, self.lock, width, params,
                           getattr(self.args, "namespace", ""))
             self.children.append(child)
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             self.say(f"started {spec['name']} (pid {child.proc.pid}): {Path(spec['argv'][0]).name}"
                      + (f" {shown}" if shown else ""))
+            if spec.get("pause_service") and any(c.name == RECORDER for c in self.children):
+                # Held until the recorder records what it must keep (below), so the bag misses no move.
+                if not self._pause(spec, True, settings["startup_timeout"]):
+                    return
+                held.append(spec)
+        for spec in held:
+            if not self._wait_for_recording(spec, settings["startup_timeout"]):
+                return
+            if not self._pause(spec, False, settings["startup_timeout"]):
+                return
+            self.say(f"{RECORDER} records {', '.join(self._record_first(spec))}: {spec['name']} goes on")
 
     def _wait_for_port(self, timeout: float) -> str | None:
         sim = next(c for c in self.children if c.name == SIM)
@@ -283,35 +435,100 @@ class Bringup:
         self.say(f"{SIM}'s serial port is {sim.port}")
         return sim.port
 
-    def _watch(self, env) -> None:
-        """Until Ctrl-C, a child's exit, or the episodes asked for."""
+    def _record_first(self, spec: dict) -> list[str]:
+        ns = getattr(self.args, "namespace", "")
+        return [t if t.startswith("/") else f"{ns}/{t}" for t in map(str, spec.get("record_first", []))]
+
+    def _wait_for_recording(self, spec: dict, timeout: float) -> bool:
+        """The recorder records ``spec``'s ``record_first`` topics (False: it failed, said why)."""
+        topics = self._record_first(spec)
+        recorder = next(c for c in self.children if c.name == RECORDER)
+        deadline = time.monotonic() + timeout
+        while not set(topics) <= recorder.recorded:
+            if self.stop_reason is not None:
+                return False
+            dead = next((c for c in self.children if not c.alive()), None)
+            if dead is not None:
+                self._fail(f"{dead.name} exited unexpectedly with status {dead.proc.returncode}; stopping the others")
+                return False
+            if time.monotonic() > deadline:
+                missing = ", ".join(sorted(set(topics) - recorder.recorded))
+                self._fail(f"{RECORDER} did not record {missing} within {timeout:g} s of the start")
+                return False
+            self._ros[2].spin_once(timeout_sec=0.05)
+        return True
+
+    def _pause(self, spec: dict, hold: bool, timeout: float) -> bool:
+        """Call ``spec``'s ``pause_service`` (std_srvs/SetBool) with ``hold`` (False: it failed, said why)."""
+        from std_srvs.srv import SetBool
+
+        ns = getattr(self.args, "namespace", "")
+        name = spec["pause_service"] if spec["pause_service"].startswith("/") else f"{ns}/{spec['pause_service']}"
+        _, node, executor = self._ros
+        client = node.create_client(SetBool, name)
+        deadline = time.monotonic() + timeout
+        try:
+            while not client.service_is_ready():
+                if self.stop_reason is not None:
+                    return False
+                child = next(c for c in self.children if c.name == spec["name"])
+                if not child.alive():
+                    self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
+                               "stopping the others")
+                    return False
+                if time.monotonic() > deadline:
+                    self._fail(f"{spec['name']} offered no {name} service within {timeout:g} s (needed to hold it "
+                               "until the recorder is ready)")
+                    return False
+                executor.spin_once(timeout_sec=0.05)
+            future = client.call_async(SetBool.Request(data=hold))
+            executor.spin_until_future_complete(future, timeout_sec=max(deadline - time.monotonic(), 1.0))
+            if not future.done() or not future.result().success:
+                self._fail(f"{spec['name']} did not answer {name} within {timeout:g} s")
+                return False
+            return True
+        finally:
+            node.destroy_client(client)
+
+    def _open_node(self, env) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
         domain = env.get("ROS_DOMAIN_ID")
         context = new_context(int(domain) if domain else None)
         node = rclpy.create_node("bringup", context=context, namespace=getattr(self.args, "namespace", "") or None)
-        node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.name, self._on_episode,
-                                 ifc.SIM_EPISODE.sub_qos())
+        topic = self.episode_topic
+        node.create_subscription(topic.msg_type, topic.name, self._on_episode, topic.sub_qos())
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        try:
-            while self.stop_reason is None:
-                for child in self.children:
-                    if not child.alive():
-                        if child.name == BRIDGE:
-                            self._stop_robot(child)   # the bridge can no longer send its parting stop
-                        self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
-                                   "stopping the others")
-                        break
-                else:
-                    executor.spin_once(timeout_sec=0.1)
-                    if self.args.episodes is not None and len(self.episodes) >= self.args.episodes:
-                        self.stop_reason = f"{len(self.episodes)} episodes done"
-        finally:
-            executor.shutdown(0.5)
-            node.destroy_node()
-            rclpy.try_shutdown(context=context)
+        self._ros = (context, node, executor)
+
+    def _close_node(self) -> None:
+        import rclpy
+
+        if self._ros is None:
+            return
+        context, node, executor = self._ros
+        self._ros = None
+        executor.shutdown(0.5)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    def _watch(self) -> None:
+        """Until Ctrl-C, a child's exit, or the episodes asked for."""
+        executor = self._ros[2]
+        while self.stop_reason is None:
+            for child in self.children:
+                if not child.alive():
+                    if child.name == BRIDGE:
+                        self._stop_robot(child)   # the bridge can no longer send its parting stop
+                    self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
+                               "stopping the others")
+                    break
+            else:
+                executor.spin_once(timeout_sec=0.1)
+                if self.args.episodes is not None and len(self.episodes) >= self.args.episodes:
+                    self.stop_reason = f"{len(self.episodes)} episodes done"
 
     def _stop_robot(self, bridge: Child) -> None:
         """Send the stop byte down the robot's serial line, as the bridge would have on its way out.
@@ -337,15 +554,18 @@ class Bringup:
             record = json.loads(msg.data)
             number = int(record["episode"])
         except (ValueError, KeyError, TypeError):
-            self.say(f"unreadable /sim/episode message: {msg.data[:200]!r}")
+            self.say(f"unreadable /{self.episode_topic.name} message: {msg.data[:200]!r}")
             return
         if any(e["episode"] == number for e in self.episodes):
             return
         self.episodes.append(record)
         total = f"/{self.args.episodes}" if self.args.episodes else ""
-        cost, optimal = record.get("cost", float("nan")), record.get("optimal_cost", float("nan"))
-        self.say(f"episode {number}{total}: {record.get('outcome')} after {record.get('moves')} moves, "
-                 f"cost {cost:.2f} (optimal {optimal:.2f})")
+        moves = record.get("moves", record.get("steps"))   # the sim's record, or the agent's
+        text = f"episode {number}{total}: {record.get('outcome')} after {moves} moves"
+        if "cost" in record:
+            cost, optimal = record.get("cost", float("nan")), record.get("optimal_cost", float("nan"))
+            text += f", cost {cost:.2f} (optimal {optimal:.2f})"
+        self.say(text)
 
     def _on_signal(self, signum, frame) -> None:
         self._signals += 1
@@ -366,9 +586,11 @@ class Bringup:
         if self.stop_reason:
             self.say(f"stopping ({self.stop_reason})")
         # Everything but the sim first: the bridge's parting stop byte needs the sim's serial line.
-        first = [c for c in self.children if c.name != SIM]
-        last = [c for c in self.children if c.name == SIM]
-        for group in (first, last):
+        # The recorder last of all, so the bag holds everything the others said on their way out.
+        first = [c for c in self.children if c.name not in (SIM, RECORDER)]
+        sim = [c for c in self.children if c.name == SIM]
+        recorder = [c for c in self.children if c.name == RECORDER]
+        for group in (first, sim, recorder):
             for child in group:
                 child.interrupt()
             deadline = time.monotonic() + timeout
@@ -386,8 +608,10 @@ class Bringup:
 
     def _summary(self) -> None:
         if self.episodes:
-            outcomes = [e.get("outcome") for e in self.episodes]
-            parts = ", ".join(f"{outcomes.count(o)} {o}" for o in ("success", "collision", "timeout"))
+            outcomes = [str(e.get("outcome")) for e in self.episodes]
+            kinds = ["success", "collision", "timeout"] + sorted(set(outcomes) -
+                                                                 {"success", "collision", "timeout"})
+            parts = ", ".join(f"{outcomes.count(o)} {o}" for o in kinds)
             self.say(f"{len(outcomes)} episodes: {parts}")
         statuses = ", ".join(f"{c.name} {c.proc.returncode}" for c in self.children)
         if statuses:
