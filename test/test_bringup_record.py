@@ -153,8 +153,12 @@ def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episo
     # The episodes came from the agent: bringup printed them, and they are on /agent/episode.
     outcomes = re.findall(r"\[bringup\] episode (\d+)/2: (\w+) after (\d+) moves", text)
     assert len(outcomes) == 2 and all(o == "success" for _, o, _ in outcomes), outcomes
-    records = [json.loads(m.data) for m in probe.wait_for_count("/agent/episode", 2, timeout=10)]
-    assert [str(r["episode"]) for r in records[:2]] == [n for n, _, _ in outcomes]
+    said = re.findall(r"\[agent\] .*episode (\d+): (\w+) after (\d+) moves", text)
+    assert said[:2] == outcomes, (said, outcomes)
+    # The probe, a reader of its own, may have found the agent after its first episode ended
+    # (a volatile topic, discovery takes up to a few seconds): what it got is what bringup printed.
+    records = [json.loads(m.data) for m in probe.wait_for_count("/agent/episode", 1, timeout=10)]
+    assert all((str(r["episode"]), r["outcome"], str(r["steps"])) in said for r in records), (records, said)
     assert "[bringup] 2 episodes: 2 success, 0 collision, 0 timeout" in text
     assert re.search(r"\[viz\] .*Foxglove at ws://127.0.0.1:\d+", text)
     assert "exit statuses: camera 0, perception 0, agent 0, firebird_bridge 0, viz 0" in text
