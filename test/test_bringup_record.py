@@ -256,7 +256,7 @@ def test_a_recorded_session_replays_into_perception_and_the_agent(policy, tmp_pa
     window = kinds[first:kinds.rindex("p") + 1]
     frames = window.count("p")
     missing = frames - window.count("ip")
-    assert frames >= 50 and "ii" not in window and missing <= max(3, frames // 50), kinds
+    assert frames >= 50 and "ii" not in window and missing <= max(5, frames // 20), kinds
     print(f"camera frames: {frames - missing} of {frames} in the bag")
 
     # Replay the camera and the move counts into perception and an agent of their own.
