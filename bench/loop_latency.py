@@ -104,6 +104,8 @@ class BenchCamera:
         if composed:   # the state goes to the agent as an array too: time it there (the subscription keeps
             # perception publishing for readers outside the process, as it would for a viewer)
             self.detach = composition.attach(states.topic_name, lambda *v: self.arrivals.append(time.perf_counter()))
+        else:
+            self.detach = lambda: None
         self.lock = threading.Lock()
         self.latencies: list[float] = []
         self.hops: list[tuple[float, float]] = []
@@ -223,6 +225,12 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
         camera.withdraw()
         rclpy.try_shutdown(context=ctx)
         spinner.join(5.0)
+        # The composition registry is process-wide: the composed nodes and the camera leave it,
+        # or the next run's frames and states would also reach these dead nodes.
+        for n in nodes[1:]:
+            getattr(n, "close", lambda: None)()
+            n.destroy_node()
+        camera.detach()
     with camera.lock:
         latencies, hops = list(camera.latencies), list(camera.hops)
     if len(latencies) <= 5:
