@@ -246,10 +246,10 @@ def test_a_recorded_session_replays_into_perception_and_the_agent(policy, tmp_pa
         assert sum(1 for ta, _ in recorded["/action"] if ta <= t) == int(status.value("actions")), status
     # The camera frames: the sim publishes its pose right after each frame, so from the first frame
     # that both were recorded for, frames and poses alternate to the end, and each pose without its
-    # frame is a frame missing from the bag. The camera topic keeps only its newest frame
-    # (docs/interfaces.md): on a loaded machine a frame can be replaced before DDS has handed it to
-    # the recorder (docs/ros2_cli.md measures it); those are counted, and must be rare. Poses lost
-    # would show as two frames in a row: none may be.
+    # frame is a frame missing from the bag. The camera's writer keeps its last 10 frames
+    # (docs/interfaces.md), so only a recorder stalled for longer than that on a loaded machine
+    # can miss one; those are counted, and must be rare. Poses lost would show as two frames in
+    # a row: none may be.
     merged = sorted([(t, "i") for t, _ in recorded["/camera/image_raw"]] + [(t, "p") for t, _ in recorded["/sim/pose"]])
     kinds = "".join(k for _, k in merged)
     first = kinds.index("i", kinds.index("p"))

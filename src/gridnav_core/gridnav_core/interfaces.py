@@ -54,6 +54,10 @@ def latched(depth: int = 1) -> Qos:
 #: 150). A camera that publishes best effort needs perception's
 #: ``qos_overrides./camera/image_raw.subscription.reliability:=best_effort``.
 IMAGE = Qos("reliable", "volatile", 1, "the newest frame replaces a waiting one")
+#: What a camera publishes with: its writer keeps the last 10 frames, so a reader that wants
+#: every frame (a bag recorder, whose own queue is deep) gets each one even when it stalls for
+#: a few frame periods; a reader with IMAGE's depth 1 (perception) still holds only the newest.
+CAMERA_WRITER = Qos("reliable", "volatile", 10, "a recorder misses no frame; readers of depth 1 get the newest")
 #: The newest state and pose: every reader gets the newest one, and a late reader gets none
 #: rather than a stale one (the agent must not act on an old world).
 NEWEST = Qos("reliable", "volatile", 1, "the newest value only; none that is stale")
@@ -118,8 +122,9 @@ def import_type(type_name: str):
 
 
 # ------------------------------------------------------------------ the graph's topics
-CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", IMAGE, "sim or camera", "perception",
-                     "the overhead camera: bgr8 (rgb8 accepted), 640x512 for the default calibration")
+CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", CAMERA_WRITER, "sim or camera", "perception",
+                     "the overhead camera: bgr8 (rgb8 accepted), 640x512 for the default calibration",
+                     reader_qos=IMAGE)
 GRID_STATE = Topic("grid_state", "std_msgs/msg/UInt8MultiArray", NEWEST, "perception", "agent",
                    "the grid state: layout dims rows, cols, bits; rows x cols x bits bytes of 0/1",
                    reader_qos=COMMANDS)
