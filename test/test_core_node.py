@@ -131,3 +131,32 @@ def test_a_well_formed_command_line_passes():
     check_command_line(["node", "--ros-args", "-p", "seed:=1", "-p", "policy:=''", "-p", "corners:=[1.0, 2.0]",
                         "-r", "__ns:=/robot1", "--log-level", "debug"])
     check_command_line(["node", "-p", "seed"])   # before --ros-args: the node's own arguments
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("command", [["perception"], ["ros2", "topic", "echo", "/grid_state", "std_msgs/msg/UInt8MultiArray"]])
+def test_a_process_started_with_sigint_ignored_still_stops_cleanly_on_sigint(command, tmp_path):
+    """A background job of a script inherits SIGINT ignored; SIGINT is how a supervisor stops a
+    node (and Ctrl-C how a user ends `ros2 topic echo`), so both take it back."""
+    import signal
+    import subprocess
+    import time
+
+    from launch_harness import executable, ros_env
+    log = tmp_path / "out.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([executable(command[0]), *command[1:]], stdout=out, stderr=subprocess.STDOUT,
+                                env=ros_env(unique_domain_id(), ROS2_LITE_NO_DEFER="1"),
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        ready = "perception: /camera/image_raw" if command[0] == "perception" else "waiting for topic /grid_state"
+        deadline = time.monotonic() + 60
+        while ready not in log.read_text(errors="replace"):
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text(errors="replace")
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0, log.read_text(errors="replace")
+        assert "Traceback" not in log.read_text(errors="replace")
+    finally:
+        if proc.poll() is None:
+            proc.kill()

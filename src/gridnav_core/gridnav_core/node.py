@@ -60,6 +60,7 @@ def new_context(domain_id: int | None = None, args: Sequence[str] | None = None,
     from rclpy.signals import SignalHandlerOptions
 
     apply_discovery_default()
+    take_back_sigint()
     context = rclpy.Context()
     rclpy.init(args=list(args or []), context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO)
@@ -356,6 +357,7 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     apply_discovery_default()
+    take_back_sigint()
     context = rclpy.Context()
     try:
         rclpy.init(args=argv, context=context)
@@ -410,6 +412,13 @@ def run(*factories: Callable[..., Any], args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
     return status
+
+
+def take_back_sigint() -> None:
+    """A background job of a script starts with SIGINT ignored, and its children inherit that;
+    but SIGINT is how a supervisor (bringup, a test) asks a node to stop cleanly: take it back."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _interrupt(signum=None, frame=None):

@@ -128,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     if real:
         os.environ[_DEFERRED] = "1"
         os.execv(real[0], real + argv)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:   # a background job's: Ctrl-C and a
+        signal.signal(signal.SIGINT, signal.default_int_handler)   # supervisor's SIGINT still end it
     try:
         return dispatch(argv)
     except CliError as exc:
