@@ -23,6 +23,7 @@
     checkpoint_every: 50      # real training episodes between checkpoints
     seed: 0
     device: cpu
+    threads: 1                # torch threads: the network is small and the cores are shared
     # follow mode: the exploration numbers above apply, the learning ones do not (the learner learns).
     learner_namespace: "/"    # namespace of the fleet learner: its weights come on <it>/learner/weights
     diagnostics_period_s: 1.0 # s between two /diagnostics reports (mode, episode, state-to-action time); 0 = none

@@ -139,24 +139,23 @@ def test_a_process_started_with_sigint_ignored_still_stops_cleanly_on_sigint(com
     """A background job of a script inherits SIGINT ignored; SIGINT is how a supervisor stops a
     node (and Ctrl-C how a user ends `ros2 topic echo`), so both take it back."""
     import signal
-    import subprocess
+    import sys
     import time
 
+    from gridnav_bringup import supervise
     from launch_harness import executable, ros_env
-    log = tmp_path / "out.log"
-    with open(log, "wb") as out:
-        proc = subprocess.Popen([executable(command[0]), *command[1:]], stdout=out, stderr=subprocess.STDOUT,
-                                env=ros_env(unique_domain_id(), ROS2_LITE_NO_DEFER="1"),
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    # An ignored signal stays ignored across exec: the child starts as a script's background job would.
+    ignore_then_exec = "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); os.execv(sys.argv[1], sys.argv[1:])"
+    proc = supervise.Process([sys.executable, "-c", ignore_then_exec, executable(command[0]), *command[1:]],
+                             env=ros_env(unique_domain_id(), ROS2_LITE_NO_DEFER="1"), log_path=tmp_path / "out.log")
     try:
         ready = "perception: /camera/image_raw" if command[0] == "perception" else "waiting for topic /grid_state"
         deadline = time.monotonic() + 60
-        while ready not in log.read_text(errors="replace"):
-            assert proc.poll() is None and time.monotonic() < deadline, log.read_text(errors="replace")
+        while ready not in proc.output():
+            assert proc.alive() and time.monotonic() < deadline, proc.output()
             time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0, log.read_text(errors="replace")
-        assert "Traceback" not in log.read_text(errors="replace")
+        proc.signal(signal.SIGINT)
+        assert proc.proc.wait(30) == 0, proc.output()
+        assert "Traceback" not in proc.output()
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        proc.stop(5.0)

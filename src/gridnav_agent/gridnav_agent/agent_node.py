@@ -59,6 +59,7 @@ DESCRIPTIONS = {
     "checkpoint_every": "train mode: training episodes between checkpoints",
     "seed": "train mode: seed of exploration and replay",
     "device": "torch device",
+    "threads": "torch threads (1: a decision on this small network is fastest on one, and never waits for others)",
     "learner_namespace": "follow mode: the namespace of the fleet learner whose learner/weights the agent takes",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
@@ -71,6 +72,10 @@ class AgentNode(Node):
         p = plumbing.declare_parameters(self, "agent_node.yaml", DESCRIPTIONS)
         self.p = p
         self._check(p)
+        import torch
+        # One thread, as the trainer and the learner use: a decision on this small network needs
+        # no more, and the cores are shared with the other nodes of the graph.
+        torch.set_num_threads(p.threads)
         self.spec = GridSpec.from_config()
         self.gate = StepGate(p.state_timeout, p.move_timeout, p.state_delay)
         self.online: OnlineLearner | None = None
@@ -139,7 +144,7 @@ class AgentNode(Node):
                          f"exploration needs 0 <= epsilon_end <= epsilon_start <= 1, got {p.epsilon_start} "
                          f"and {p.epsilon_end}")
         plumbing.require(p.lr >= 0, name, f"lr must be 0 (the preset's) or positive, got {p.lr}")
-        for key in ("batch_size", "buffer_size"):
+        for key in ("batch_size", "buffer_size", "threads"):
             plumbing.require(getattr(p, key) >= 1, name, f"{key} must be at least 1, got {getattr(p, key)}")
         for key in ("epsilon_decay_episodes", "learning_starts", "updates_per_move", "checkpoint_every"):
             plumbing.require(getattr(p, key) >= 0, name, f"{key} must be 0 or more, got {getattr(p, key)}")
@@ -273,10 +278,10 @@ class AgentNode(Node):
         else:
             q = self.policy.q_values(obs[None])[0]
             action = int(q.argmax())
+        self.action_pub.publish(UInt8(data=action))   # first: the robot waits for it; the rest is for viewers
         self.q_pub.publish(self._q_message(q))
         self.tracker.acted(obs, action)
         self.gate.sent(now)
-        self.action_pub.publish(UInt8(data=action))
         self.actions += 1
         self._latencies.append(time.monotonic() - self._state_time)
 
