@@ -408,17 +408,37 @@ class Bringup:
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             self.say(f"started {spec['name']} (pid {child.proc.pid}): {Path(spec['argv'][0]).name}"
                      + (f" {shown}" if shown else ""))
-            if spec.get("pause_service") and any(c.name == RECORDER for c in self.children):
-                # Held until the recorder records what it must keep (below), so the bag misses no move.
+            recording = any(c.name == RECORDER for c in self.children)
+            counting = self.episode_topic is ifc.AGENT_EPISODE   # the held node (the agent) publishes them
+            if spec.get("pause_service") and (recording or counting):
+                # Held until the recorder records what it must keep and this node hears the agent's
+                # episodes (below): the first episode can be over before discovery has matched them.
                 if not self._pause(spec, True, settings["startup_timeout"]):
                     return
                 held.append(spec)
         for spec in held:
-            if not self._wait_for_recording(spec, settings["startup_timeout"]):
+            recording = any(c.name == RECORDER for c in self.children)
+            if recording and not self._wait_for_recording(spec, settings["startup_timeout"]):
+                return
+            if self.episode_topic is ifc.AGENT_EPISODE and not self._wait_for_episode_publisher(
+                    settings["startup_timeout"]):
                 return
             if not self._pause(spec, False, settings["startup_timeout"]):
                 return
-            self.say(f"{RECORDER} records {', '.join(self._record_first(spec))}: {spec['name']} goes on")
+            self.say(f"{RECORDER} records {', '.join(self._record_first(spec))}: {spec['name']} goes on" if recording
+                     else f"{spec['name']} goes on: its episodes are heard here")
+
+    def _wait_for_episode_publisher(self, timeout: float) -> bool:
+        """This node's episode subscription has matched the agent's publisher (False: said why)."""
+        deadline = time.monotonic() + timeout
+        while self._episodes_sub.get_publisher_count() < 1:
+            if self.stop_reason is not None:
+                return False
+            if time.monotonic() > deadline:
+                self._fail(f"no publisher of /{self.episode_topic.name} matched within {timeout:g} s of the start")
+                return False
+            self._ros[2].spin_once(timeout_sec=0.05)
+        return True
 
     def _wait_for_port(self, timeout: float) -> str | None:
         sim = next(c for c in self.children if c.name == SIM)
@@ -478,7 +498,7 @@ class Bringup:
                     return False
                 if time.monotonic() > deadline:
                     self._fail(f"{spec['name']} offered no {name} service within {timeout:g} s (needed to hold it "
-                               "until the recorder is ready)")
+                               "until the recorder and bringup hear it)")
                     return False
                 executor.spin_once(timeout_sec=0.05)
             future = client.call_async(SetBool.Request(data=hold))
@@ -498,7 +518,7 @@ class Bringup:
         context = new_context(int(domain) if domain else None)
         node = rclpy.create_node("bringup", context=context, namespace=getattr(self.args, "namespace", "") or None)
         topic = self.episode_topic
-        node.create_subscription(topic.msg_type, topic.name, self._on_episode, topic.sub_qos())
+        self._episodes_sub = node.create_subscription(topic.msg_type, topic.name, self._on_episode, topic.sub_qos())
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         self._ros = (context, node, executor)
