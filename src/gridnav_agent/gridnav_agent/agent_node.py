@@ -59,7 +59,7 @@ DESCRIPTIONS = {
     "checkpoint_every": "train mode: training episodes between checkpoints",
     "seed": "train mode: seed of exploration and replay",
     "device": "torch device",
-    "threads": "torch threads (1: a decision on this small network is fastest on one, and never waits for others)",
+    "threads": "torch threads (the network is small, and the cores are shared with the other nodes)",
     "learner_namespace": "follow mode: the namespace of the fleet learner whose learner/weights the agent takes",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
@@ -309,8 +309,9 @@ class AgentNode(Node):
                         weights_run=f"{f.run:x}" if f.run is not None else None)
             f.episode_ended()
             info["training_episodes"] = f.episodes
-        self.episode_pub.publish(String(data=json.dumps(info)))
+        # Logged first: whoever hears the report (bringup counting episodes) finds the line before it.
         self.get_logger().info(f"episode {summary.index}: {summary.outcome} after {summary.steps} moves")
+        self.episode_pub.publish(String(data=json.dumps(info)))
 
     def _report(self) -> diagnostics.Status:
         latencies, self._latencies = self._latencies, []

@@ -382,10 +382,10 @@ def run(*factories: Callable[..., Any], args=None) -> int:
             while context.ok():
                 # A bounded wait, so a Python signal handler (SIGTERM) runs within 0.1 s
                 # even in a node with no timer.
-                executor.spin_once(timeout_sec=0.1)
+                _spin_once(executor, context, nodes[0], 0.1)
         else:
             while context.ok() and all(n.work() for n in workers):
-                executor.spin_once(timeout_sec=0)
+                _spin_once(executor, context, nodes[0], 0)
             status = max(getattr(n, "status", 0) for n in workers)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -412,6 +412,25 @@ def run(*factories: Callable[..., Any], args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
     return status
+
+
+_SPIN_ERRORS = LogThrottle(2.0)
+
+
+def _spin_once(executor, context, node, timeout: float) -> None:
+    """One turn of the executor. rclpy itself can fail to take a message (a RuntimeError from
+    its bindings, seen on a loaded machine while the context shut down): on the way out that
+    ends the loop quietly; otherwise it is logged, throttled, and the node goes on."""
+    from rclpy.executors import ExternalShutdownException
+    try:
+        executor.spin_once(timeout_sec=timeout)
+    except ExternalShutdownException:
+        raise
+    except RuntimeError as exc:   # rclpy's bindings and RCLError; a callback's own bugs still end the node
+        if not context.ok():
+            return
+        throttled(node, _SPIN_ERRORS, "spin", f"the executor failed: {type(exc).__name__}: {exc}; going on",
+                  error=True)
 
 
 def take_back_sigint() -> None:
