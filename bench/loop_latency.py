@@ -36,7 +36,7 @@ from gridnav_bringup import supervise
 from gridnav_core import composition, config, image as image_codec, interfaces as ifc
 from gridnav_core.container import known_nodes
 from gridnav_core.gridworld import GridSpec
-from gridnav_core.node import new_context
+from gridnav_core.node import new_context, spin_in_background
 from gridnav_sim.render import ArenaRenderer, RenderStyle
 
 GOAL_P95_MS = 15.0
@@ -201,14 +201,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
     for n in nodes:
         executor.add_node(n)
 
-    def spin():
-        try:
-            while ctx.ok():
-                executor.spin_once(0.01)
-        except Exception:  # the context shut down under us at the end
-            pass
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
+    spinner = spin_in_background(executor, ctx, period=0.01)
     deadline = time.perf_counter() + 60 + samples * 1.0
     try:
         while time.perf_counter() < deadline:

@@ -30,7 +30,7 @@ from rclpy.qos import QoSProfile
 
 from gridnav_bringup import supervise
 from gridnav_core import interfaces as ifc
-from gridnav_core.node import call_service, new_context
+from gridnav_core.node import call_service, new_context, spin_in_background
 
 BIN = supervise.BIN
 _claims: list[supervise.DomainClaim] = []
@@ -148,17 +148,7 @@ class Probe:
         self._lock = threading.Lock()
         self._messages: dict[str, collections.deque] = {}
         self._new = threading.Condition(self._lock)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutting down
-                if not self.context.ok():
-                    return
-                raise
+        self._thread = spin_in_background(self.executor, self.context)
 
     def subscribe(self, topic: "str | ifc.Topic", msg_type=None, qos: QoSProfile | int | None = None,
                   keep: int = 10000, namespace: str = ""):

@@ -39,7 +39,7 @@ from pathlib import Path
 import yaml
 
 from gridnav_core import config as gconfig, interfaces as ifc
-from gridnav_core.node import call_service, new_context
+from gridnav_core.node import call_service, new_context, spin_in_background
 
 from . import supervise, transfer
 from .transfer import STOP, Referee, ensure_sim_policy, physical_graph
@@ -138,14 +138,7 @@ class LearnerLink:
         self.client = self.node.create_client(ifc.LEARNER_SET_LEARNING.srv_type, ifc.LEARNER_SET_LEARNING.name)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        threading.Thread(target=self._spin, daemon=True).start()
-
-    def _spin(self):
-        try:
-            while self.context.ok():
-                self.executor.spin_once(0.05)
-        except Exception:  # the context was shut down
-            pass
+        spin_in_background(self.executor, self.context)
 
     def _on_status(self, msg) -> None:
         with self.cond:

@@ -433,6 +433,24 @@ def _spin_once(executor, context, node, timeout: float) -> None:
                   error=True)
 
 
+def spin_in_background(executor, context, period: float = 0.05):
+    """Spin ``executor`` on a daemon thread until ``context`` shuts down: the node of a tool or a
+    test that waits on events from its main thread. The started thread."""
+    import threading
+
+    def spin() -> None:
+        while context.ok():
+            try:
+                executor.spin_once(timeout_sec=period)
+            except Exception:  # noqa: BLE001: shutting down under the spin; anything else is a bug
+                if not context.ok():
+                    return
+                raise
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    return thread
+
+
 def take_back_sigint() -> None:
     """A background job of a script starts with SIGINT ignored, and its children inherit that;
     but SIGINT is how a supervisor (bringup, a test) asks a node to stop cleanly: take it back."""
