@@ -159,3 +159,39 @@ def test_a_process_started_with_sigint_ignored_still_stops_cleanly_on_sigint(com
         assert "Traceback" not in proc.output()
     finally:
         proc.stop(5.0)
+
+
+def test_a_stop_signal_swallowed_by_rclpy_s_bindings_still_stops_the_node_loop():
+    """A SIGINT that lands while rclpy's bindings convert a message comes out of spin_once as
+    their RuntimeError ("Unable to convert call argument"); the loop must still stop."""
+    from gridnav_core import node as node_module
+
+    class BindingsThatSwallowTheInterrupt:
+        def spin_once(self, timeout_sec):
+            try:
+                node_module._interrupt()      # what the SIGINT handler does, mid-conversion
+            except KeyboardInterrupt:
+                raise RuntimeError("Unable to convert call argument '0' to Python object") from None
+
+    context = SimpleNamespace(ok=lambda: True)
+    node_module._STOP_REQUESTED.clear()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            node_module._spin_once(BindingsThatSwallowTheInterrupt(), context, node=None, timeout=0)
+    finally:
+        node_module._STOP_REQUESTED.clear()
+
+
+def test_a_failed_take_without_a_stop_is_logged_and_survived(monkeypatch):
+    from gridnav_core import node as node_module
+
+    class FailingTake:
+        def spin_once(self, timeout_sec):
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    logged = []
+    node = SimpleNamespace(get_logger=lambda: SimpleNamespace(error=logged.append))
+    monkeypatch.setattr(node_module, "_SPIN_ERRORS", LogThrottle(2.0))
+    node_module._STOP_REQUESTED.clear()
+    node_module._spin_once(FailingTake(), SimpleNamespace(ok=lambda: True), node, 0)
+    assert any("the executor failed: RuntimeError" in line for line in logged), logged

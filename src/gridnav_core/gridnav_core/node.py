@@ -18,6 +18,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -300,7 +301,6 @@ def watch_lifeline(on_lost: Callable[[], None] | None = None, grace: Callable[[]
     waits ``grace()`` seconds and then calls ``on_lost`` (default: SIGTERM to itself, which
     :func:`run` turns into a clean shutdown).
     """
-    import threading
 
     text = os.environ.pop(LIFELINE_ENV, "")
     try:
@@ -357,7 +357,7 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     apply_discovery_default()
-    take_back_sigint()
+    take_back_sigint()   # until the handler below is in place
     context = rclpy.Context()
     try:
         rclpy.init(args=argv, context=context)
@@ -365,7 +365,11 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         print(f"error: cannot read the command line: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     # SIGTERM (a supervisor, `kill`) ends the node as Ctrl-C does, with its close(); by
-    # default it would end the process on the spot, and a bridge would send no stop.
+    # default it would end the process on the spot, and a bridge would send no stop. Both
+    # also raise a flag that the loop reads: a KeyboardInterrupt raised while rclpy's bindings
+    # convert a message comes out as their RuntimeError, and the stop would be lost.
+    _STOP_REQUESTED.clear()
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     # A node whose supervisor dies (bringup killed) shuts down the same way. A node may ask to
     # stay ``orphan_grace_s`` longer (the sim, which is the robot here, waits for the bridge's stop).
@@ -379,12 +383,12 @@ def run(*factories: Callable[..., Any], args=None) -> int:
             executor.add_node(nodes[-1])
         workers = [n for n in nodes if getattr(n, "work", None) is not None]
         if not workers:
-            while context.ok():
+            while context.ok() and not _STOP_REQUESTED.is_set():
                 # A bounded wait, so a Python signal handler (SIGTERM) runs within 0.1 s
                 # even in a node with no timer.
                 _spin_once(executor, context, nodes[0], 0.1)
         else:
-            while context.ok() and all(n.work() for n in workers):
+            while context.ok() and not _STOP_REQUESTED.is_set() and all(n.work() for n in workers):
                 _spin_once(executor, context, nodes[0], 0)
             status = max(getattr(n, "status", 0) for n in workers)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -427,6 +431,8 @@ def _spin_once(executor, context, node, timeout: float) -> None:
     except ExternalShutdownException:
         raise
     except RuntimeError as exc:   # rclpy's bindings and RCLError; a callback's own bugs still end the node
+        if _STOP_REQUESTED.is_set():
+            raise KeyboardInterrupt from exc   # the signal's own exception, swallowed by the bindings
         if not context.ok():
             return
         throttled(node, _SPIN_ERRORS, "spin", f"the executor failed: {type(exc).__name__}: {exc}; going on",
@@ -436,7 +442,6 @@ def _spin_once(executor, context, node, timeout: float) -> None:
 def spin_in_background(executor, context, period: float = 0.05):
     """Spin ``executor`` on a daemon thread until ``context`` shuts down: the node of a tool or a
     test that waits on events from its main thread. The started thread."""
-    import threading
 
     def spin() -> None:
         while context.ok():
@@ -458,5 +463,10 @@ def take_back_sigint() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+# Set by SIGINT and SIGTERM in a node process (run()); see there.
+_STOP_REQUESTED = threading.Event()
+
+
 def _interrupt(signum=None, frame=None):
+    _STOP_REQUESTED.set()
     raise KeyboardInterrupt
