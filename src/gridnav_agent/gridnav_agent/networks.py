@@ -15,6 +15,7 @@ agent's cell: the same obstacle pattern around the agent gets the same values wh
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -148,6 +149,9 @@ class WholeState(Featurizer):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return obs
 
+    def numpy(self, obs: np.ndarray) -> np.ndarray:
+        return obs
+
 
 class AgentWindow(Featurizer):
     """A ``win_rows`` x ``win_cols`` window of the grid on the agent, whatever the arena: centred,
@@ -184,6 +188,18 @@ class AgentWindow(Featurizer):
         agent = grid[..., self.agent_bit].flatten(1).argmax(dim=1)
         index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window[None, :]
         return padded.gather(2, index[:, None, :].expand(n, 3, -1)).flatten(1)
+
+    def numpy(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`forward` in NumPy, for :class:`NumpyForward`."""
+        n, R, C = obs.shape[0], self.rows, self.cols
+        grid = obs.reshape(n, R, C, self.bits)
+        padded = np.zeros((n, 3, self.ahead + R + self.behind, self.pad_cols), dtype=np.float32)
+        inside = padded[:, :, self.ahead:self.ahead + R, self.half_c:self.half_c + C]
+        inside[:, 0], inside[:, 1], inside[:, 2] = grid[..., self.obstacle_bit], grid[..., self.goal_bit], 1.0
+        agent = grid[..., self.agent_bit].reshape(n, -1).argmax(axis=1)
+        index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window.numpy()[None, :]
+        flat = padded.reshape(n, 3, -1)
+        return flat[np.arange(n)[:, None, None], np.arange(3)[None, :, None], index[:, None, :]].reshape(n, -1)
 
 
 def build_featurizer(net: NetworkSpec, spec: GridSpec) -> Featurizer:
@@ -222,3 +238,46 @@ def describe(net: NetworkSpec, spec: GridSpec) -> str:
                 + f" ({rows}x{cols} window on the agent, "
                 + (f"{net.rows_behind} rows behind it, " if net.rows_behind >= 0 else "centred, ") + "any arena)")
     return f"grid_conv {net.layers}x{net.channels}ch -> {spec.n_actions} at the agent's cell"
+
+
+class NumpyForward:
+    """The forward pass of an :class:`MLPQNet` and its featurizer in NumPy, for a few states at a time.
+
+    The robot's loop asks for one state's Q-values per move. Torch lets go of the GIL around
+    each operation, and in a process shared with other nodes' threads (a composed container)
+    getting it back cost 4-8 ms per layer on 1 decision in 8 (docs/bench/loop_latency.md);
+    NumPy keeps the GIL for the whole pass, which also takes a tenth of torch's time for a
+    single state. The arrays are views of the network's parameters, so weights copied into
+    the network in place are seen at once. :meth:`of` gives None for what it does not cover
+    (convolutional and ego_mlp networks, a GPU, a network in training mode).
+    """
+
+    def __init__(self, layers, value, move_costs, featurize):
+        self.layers, self.value, self.move_costs, self.featurize = layers, value, move_costs, featurize
+
+    @classmethod
+    def of(cls, net: nn.Module, featurizer: "Featurizer") -> "NumpyForward | None":
+        if not isinstance(net, MLPQNet) or net.training or not isinstance(featurizer, (WholeState, AgentWindow)):
+            return None
+        linears = [m for m in net.trunk if isinstance(m, nn.Linear)] + [net.head]
+        if any(p.device.type != "cpu" or p.dtype != torch.float32 for p in net.parameters()):
+            return None
+        if any(not isinstance(m, (nn.Linear, nn.ReLU, nn.Dropout)) for m in net.trunk):
+            return None
+
+        def arrays(m: nn.Linear):
+            return m.weight.detach().numpy().T, m.bias.detach().numpy()
+        value = arrays(net.value) if net.dueling else None
+        return cls([arrays(m) for m in linears], value, net.move_costs.detach().numpy(), featurizer.numpy)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = self.featurize(obs)
+        *trunk, (w_head, b_head) = self.layers
+        for w, b in trunk:
+            x = x @ w + b
+            np.maximum(x, 0.0, out=x)
+        q = x @ w_head + b_head
+        if self.value is not None:
+            w_value, b_value = self.value
+            q = (x @ w_value + b_value) + q - q.mean(axis=1, keepdims=True)
+        return q - self.move_costs

@@ -24,8 +24,13 @@ import torch
 from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint
-from .networks import build_featurizer, build_network
+from .networks import NumpyForward, build_featurizer, build_network
 from .presets import NetworkSpec
+
+
+#: Batches up to this size take the NumPy forward pass (one decision of a robot, a fleet's
+#: few); bigger ones (an evaluation's 1000 layouts) take torch's.
+SMALL_BATCH = 16
 
 
 class Policy:
@@ -39,6 +44,8 @@ class Policy:
         self.spec = spec or grid_of(metadata)
         self.featurize = build_featurizer(NetworkSpec.from_mapping(metadata["network"]), self.spec).to(self.device)
         self.n_features = self.spec.n_features
+        # A robot's decision (one state) runs in NumPy where it can: see NumpyForward.
+        self.small_batch = NumpyForward.of(self.net, self.featurize)
 
     @torch.no_grad()
     def q_values(self, obs) -> np.ndarray:
@@ -48,6 +55,8 @@ class Policy:
         if x.ndim != 2 or x.shape[1] != self.n_features:
             raise ValueError(f"observations must have shape (N, {self.n_features}) for this "
                              f"{self.spec.rows}x{self.spec.cols} arena, got {np.shape(obs)}")
+        if self.small_batch is not None and len(x) <= SMALL_BATCH:
+            return self.small_batch(x)
         return self.net(self.featurize(torch.from_numpy(x).to(self.device))).cpu().numpy()
 
     def act(self, obs) -> np.ndarray:
