@@ -243,11 +243,11 @@ def describe(net: NetworkSpec, spec: GridSpec) -> str:
 class NumpyForward:
     """The forward pass of an :class:`MLPQNet` and its featurizer in NumPy, for a few states at a time.
 
-    The robot's loop asks for one state's Q-values per move. Torch lets go of the GIL around
-    each operation, and in a process shared with other nodes' threads (a composed container)
-    getting it back cost 4-8 ms per layer on 1 decision in 8 (docs/bench/loop_latency.md);
-    NumPy keeps the GIL for the whole pass, which also takes a tenth of torch's time for a
-    single state. The arrays are views of the network's parameters, so weights copied into
+    The robot's loop asks for one state's Q-values per move. In a process shared with other
+    nodes (a composed container), torch's pass took 4-8 ms per layer on 1 decision in 8, most
+    likely in getting the GIL back after each operation (torch lets go of it around each);
+    the NumPy pass keeps the GIL, had no such outlier in the same benchmark (at most 0.3 ms;
+    docs/bench/loop_latency.md), and takes a tenth of torch's time for a single state. The arrays are views of the network's parameters, so weights copied into
     the network in place are seen at once. :meth:`of` gives None for what it does not cover
     (convolutional and ego_mlp networks, a GPU, a network in training mode).
     """
