@@ -264,7 +264,10 @@ def main() -> int:
              "*separate*: perception and the agent are processes of their own (bringup's default), the frame "
              "travels as a ROS message. *composed*: perception and the agent are nodes of the camera's process "
              "with one executor (`ros2 run gridnav_core container perception agent`, `bringup --compose`), the "
-             "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both.",
+             "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both. "
+             "Every process reads gridnav's Fast DDS profile (config/fastdds.xml: a 4 MiB shared-memory segment, "
+             "so a frame does not go over UDP in fragments), and the agent's decision runs its network in NumPy "
+             "(gridnav_agent.networks.NumpyForward).",
              "",
              "| frame size | mode | samples | median | p95 | p99 | max | median hops: frame to grid state, to byte |",
              "|---|---|---|---|---|---|---|---|"]
