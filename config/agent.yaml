@@ -38,7 +38,13 @@ presets:
     loss: huber                 # robust to the +-25 targets early on
     double: true                # Double DQN: less optimistic max over Q(s', .)
     lr: 0.001
-    gamma: 0.9                  # 3 seeds at 500 episodes: path-cost ratio 1.029 (0.9) vs 1.054 (0.95)
+    gamma: 0.85                 # per unit of path length (below); 8 seeds at 500 episodes: ratio 1.013 (0.85), 1.018 (0.9)
+    # With one gamma per move the goal's +25 is discounted once per move, so fewer moves beat a
+    # shorter path (the ratio stayed at 1.03); a move's discount is gamma^length instead.
+    discount_by_length: true
+    # The policy tested and saved is the Polyak-averaged target network: the online net's greedy
+    # paths flip between near-equal moves from one update to the next.
+    policy_from_target: true
     target_update: 250          # (unused: the Polyak target below replaces the sync)
     target_tau: 0.005           # target network = slow average of the online one, updated every step
     batch_size: 128

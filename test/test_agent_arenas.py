@@ -111,7 +111,9 @@ def test_a_policy_trained_on_several_sizes_serves_a_size_it_never_saw(tmp_path):
         actions = policy.act(states)
         # the saved weights, read through this arena's window, act as the trained network did
         inputs = build_featurizer(t.preset.network, spec)(torch.tensor(states, dtype=torch.float32)).numpy()
-        assert actions.shape == (cols,) and np.array_equal(actions, t.learner.greedy(inputs))
+        with torch.no_grad():
+            trained = t.policy_net(torch.from_numpy(inputs)).argmax(dim=1).numpy()
+        assert actions.shape == (cols,) and np.array_equal(actions, trained)
 
 
 def test_several_sizes_need_a_network_that_serves_any_arena():

@@ -80,6 +80,26 @@ def test_td_target_plain_and_double_by_hand():
     assert torch.allclose(double, torch.tensor([-1 + 0.9 * 2.0, 25.0, -1.41 + 0.9 * 4.0]))
 
 
+def test_a_move_s_own_discount_by_hand():
+    """discount_by_length: a diagonal (action 1) is discounted by γ^1.41, a straight one by γ."""
+    b = batch([-1.0, -1.41], [0.0, 0.0])
+    b = Batch(b.obs, torch.tensor([0, 1]), b.rewards, b.next_obs, b.terminal)
+    target = Fixed([[10.0, 0.0], [10.0, 0.0]])
+    gammas = torch.tensor([0.85, 0.85 ** 1.41])
+    got = td_target(b, gammas, target, target, double=False)
+    assert torch.allclose(got, torch.tensor([-1 + 0.85 * 10.0, -1.41 + 0.85 ** 1.41 * 10.0]))
+
+
+def test_discount_by_length_gives_each_action_gamma_to_its_length():
+    p = load_preset("fast").replace(gamma=0.85, discount_by_length=True)
+    gammas = LearnerSettings.from_preset(p).move_gammas
+    assert len(gammas) == SPEC.n_actions
+    for action, g in enumerate(gammas):
+        assert g == pytest.approx(0.85 ** SPEC.move_cost(action))
+    assert gammas[0] > gammas[1]                                  # N, then NE (config/gridnav.yaml)
+    assert LearnerSettings.from_preset(p.replace(discount_by_length=False)).move_gammas is None
+
+
 def test_replay_wraps_around_and_keeps_the_newest():
     buf = ReplayBuffer(5, 240, seed=0)
     for i in range(7):
@@ -188,6 +208,34 @@ def test_resume_continues_the_episode_count(tmp_path):
     assert [h["milestone"] for h in resumed.history] == [0, 100, 150, 300, 450, 600]
     with pytest.raises(checkpoint.CheckpointError, match="holds a mlp 240-164-150-8"):
         Trainer(RunSettings(episodes=600, preset="fast", resume=str(latest), tensorboard=False))
+
+
+def test_a_policy_from_the_target_network_is_what_is_tested_saved_and_resumed(tmp_path):
+    fast = load_preset("fast").replace(policy_from_target=True, learning_starts=64, n_envs=8)
+    t = Trainer(RunSettings(episodes=60, eval_every=0, run_dir=str(tmp_path / "a"), tensorboard=False), preset=fast)
+    while not t.done:
+        t.train_for(5)
+    assert t.policy_net is t.learner.target and t.learner.updates > 0
+    states = random_grid_states(200)
+    with torch.no_grad():
+        by_target = t.learner.target(t.featurize(torch.from_numpy(states))).argmax(dim=1).numpy()
+        by_online = t.learner.online(t.featurize(torch.from_numpy(states))).argmax(dim=1).numpy()
+    assert not np.array_equal(by_target, by_online)      # two policies, or this test would prove nothing
+    np.testing.assert_array_equal(t.greedy(states), by_target)
+    path = t.finish()
+    np.testing.assert_array_equal(load_policy(path).act(states), by_target)
+    resumed = Trainer(RunSettings(episodes=80, eval_every=0, resume=str(path), tensorboard=False), preset=fast)
+    for mine, theirs in ((resumed.learner.online, t.learner.online), (resumed.learner.target, t.learner.target)):
+        assert all(torch.equal(mine.state_dict()[k], v) for k, v in theirs.state_dict().items())
+
+
+def random_grid_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    states = []
+    for _ in range(n):
+        cells = rng.permutation(SPEC.rows * SPEC.cols)[:6]
+        states.append(SPEC.encode(divmod(int(cells[0]), SPEC.cols), [divmod(int(c), SPEC.cols) for c in cells[1:]]))
+    return np.stack(states).astype(np.float32)
 
 
 def test_bad_settings_are_named():

@@ -3,7 +3,10 @@
 The TD target is the network form of eq. 4: r + γ max_a Q(s', a) where the
 episode goes on, r where it ended. With a target network, Q(s', ·) comes
 from a periodically synced copy; with Double DQN the online network picks
-the action and the target network values it.
+the action and the target network values it. With ``discount_by_length`` the
+γ of a move is γ^length (a semi-MDP in which a diagonal takes 1.41 times as
+long): with one γ per move, the goal's +25 is discounted once per move, so a
+path of fewer moves beats a shorter one with more.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch import nn
+
+from gridnav_core.gridworld import GridSpec
 
 from .presets import Preset
 from .replay import Batch
@@ -27,14 +32,19 @@ def linear_schedule(start: float, end: float, duration: float, t: float) -> floa
 
 
 @torch.no_grad()
-def td_target(batch: Batch, gamma: float, online: nn.Module, target: nn.Module, double: bool) -> torch.Tensor:
-    """r + γ (1 - terminal) Q_target(s', a*), a* = argmax of the online (double) or target net."""
+def td_target(batch: Batch, gamma: "float | torch.Tensor", online: nn.Module, target: nn.Module,
+              double: bool) -> torch.Tensor:
+    """r + γ (1 - terminal) Q_target(s', a*), a* = argmax of the online (double) or target net.
+
+    ``gamma`` is one number, or a tensor of one per action (each move's own discount)."""
     next_q = target(batch.next_obs)
     if double:
         best = online(batch.next_obs).argmax(dim=1, keepdim=True)
         next_value = next_q.gather(1, best).squeeze(1)
     else:
         next_value = next_q.max(dim=1).values
+    if isinstance(gamma, torch.Tensor):
+        gamma = gamma[batch.actions]
     return batch.rewards + gamma * (1.0 - batch.terminal) * next_value
 
 
@@ -49,13 +59,17 @@ class LearnerSettings:
     grad_clip: float        # max gradient norm; 0 = none
     fused_adam: bool = False
     target_tau: float = 0.0  # > 0: the target follows the online net by this share every update (Polyak)
+    move_gammas: tuple[float, ...] | None = None   # one discount per action instead of gamma (discount_by_length)
 
     @classmethod
     def from_preset(cls, preset: Preset, lr: float | None = None) -> "LearnerSettings":
         """The preset's learning numbers; ``lr`` (if given and not 0) replaces its learning rate."""
+        # Move lengths are the rewards' (config/gridnav.yaml), the same in every arena.
+        gammas = (tuple(float(preset.gamma ** c) for c in GridSpec.from_config().move_costs)
+                  if preset.discount_by_length else None)
         return cls(gamma=preset.gamma, lr=lr or preset.lr, optimizer=preset.optimizer, loss=preset.loss,
                    double=preset.double, target_update=preset.target_update, grad_clip=preset.grad_clip,
-                   fused_adam=preset.fused_adam, target_tau=preset.target_tau)
+                   fused_adam=preset.fused_adam, target_tau=preset.target_tau, move_gammas=gammas)
 
 
 class DQNLearner:
@@ -80,6 +94,8 @@ class DQNLearner:
             raise ValueError(f"unknown loss {settings.loss!r}; expected mse or huber")
         self.loss_fn = nn.MSELoss() if settings.loss == "mse" else nn.SmoothL1Loss()
         self.updates = 0
+        self._gamma = (settings.gamma if settings.move_gammas is None
+                       else torch.tensor(settings.move_gammas, dtype=torch.float32, device=self.device))
 
     @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -98,7 +114,7 @@ class DQNLearner:
         """One gradient step on a batch; returns the loss."""
         s = self.settings
         self.online.eval()  # the target is computed without dropout
-        target = td_target(batch, s.gamma, self.online, self.target, s.double)
+        target = td_target(batch, self._gamma, self.online, self.target, s.double)
         self.online.train()
         q = self.online(batch.obs).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
         loss = self.loss_fn(q, target)

@@ -145,6 +145,11 @@ class Preset:
     target_tau: float = 0.0            #: > 0: Polyak-averaged target network (replaces the sync every target_update)
     mirror: bool = False               #: also learn each transition mirrored left to right (the world's symmetry)
     all_actions: bool = False          #: learn all 8 moves of each visited state, from the simulator's rules (its model)
+    #: a move's discount is γ to the power of its length (1 or 1.41) instead of γ per move: a diagonal
+    #: takes 1.41 times as long, so the discounted return falls with the path's length, not its moves
+    discount_by_length: bool = False
+    #: the trainer's policy (tested, saved) is its Polyak-averaged target network, not the online one
+    policy_from_target: bool = False
     #: (episodes, gradient steps per transition): from that many training episodes on, learn at
     #: that rate instead (a policy that is already good needs fewer updates); (0, -1): never
     later_updates: tuple[int, float] = (0, -1.0)
@@ -175,6 +180,8 @@ class Preset:
                 target_tau=float(data.get("target_tau", 0.0)),
                 mirror=_bool(data.get("mirror", False), where),
                 all_actions=_bool(data.get("all_actions", False), where),
+                discount_by_length=_bool(data.get("discount_by_length", False), where),
+                policy_from_target=_bool(data.get("policy_from_target", False), where),
                 later_updates=_later_updates(data.get("later_updates"), where))
         except (KeyError, TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: bad or missing {exc}") from None

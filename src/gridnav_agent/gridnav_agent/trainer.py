@@ -215,8 +215,20 @@ class Trainer:
                     next_obs.reshape(n * acts, -1), terminated.reshape(-1))
 
     def greedy(self, obs: np.ndarray, world: "World | None" = None) -> np.ndarray:
-        """Greedy actions for grid states of the main arena, the one tested (or of ``world``'s)."""
-        return self.learner.greedy(world.inputs(obs) if world else featurized(self.featurize, obs))
+        """The policy's actions for grid states of the main arena, the one tested (or of ``world``'s)."""
+        x = world.inputs(obs) if world else featurized(self.featurize, obs)
+        if self.policy_net is not self.learner.online:
+            with torch.no_grad():
+                return self.policy_net(torch.as_tensor(x, dtype=torch.float32, device=self.learner.device)).argmax(dim=1).cpu().numpy()
+        return self.learner.greedy(x)
+
+    @property
+    def policy_net(self) -> torch.nn.Module:
+        """The network whose greedy moves are the policy (tested and saved): the online one, or with
+        ``policy_from_target`` the Polyak average of its recent weights, which moves less from one
+        update to the next (the online net's greedy paths still flip between near-equal moves)."""
+        learner = self.learner
+        return learner.target if self.preset.policy_from_target and learner.target is not learner.online else learner.online
 
     def train_for(self, seconds: float = 0.25, on_eval: Callable[[dict], None] | None = None) -> Progress:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""
@@ -352,7 +364,9 @@ class Trainer:
                  "counters": {"episodes": self.episodes, "steps": self.steps, "updates": self.learner.updates,
                               "wall_time": self._wall},
                  "history": [{k: v for k, v in row.items()} for row in self.history]}
-        saved = checkpoint.save(path, self.learner.online.state_dict(), self.metadata(), extra)
+        if self.policy_net is not self.learner.online:   # the policy is what a checkpoint's reader loads
+            extra["online_state_dict"] = self.learner.online.state_dict()
+        saved = checkpoint.save(path, self.policy_net.state_dict(), self.metadata(), extra)
         self._last_save = time.perf_counter()
         return saved
 
@@ -369,6 +383,8 @@ class Trainer:
         check_serves(meta, self.spec, path)
         self.learner.online.load_state_dict(net.state_dict())
         try:
+            if "online_state_dict" in payload:   # the policy was the target network (policy_from_target)
+                self.learner.online.load_state_dict(payload["online_state_dict"])
             if "target_state_dict" in payload and self.learner.target is not self.learner.online:
                 self.learner.target.load_state_dict(payload["target_state_dict"])
             if "optimizer" in payload:
