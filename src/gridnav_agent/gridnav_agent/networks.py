@@ -247,9 +247,10 @@ class NumpyForward:
     nodes (a composed container), torch's pass took 4-8 ms per layer on 1 decision in 8, most
     likely in getting the GIL back after each operation (torch lets go of it around each);
     the NumPy pass keeps the GIL, had no such outlier in the same benchmark (at most 0.3 ms;
-    docs/bench/loop_latency.md), and takes a tenth of torch's time for a single state. The arrays are views of the network's parameters, so weights copied into
-    the network in place are seen at once. :meth:`of` gives None for what it does not cover
-    (convolutional and ego_mlp networks, a GPU, a network in training mode).
+    docs/bench/loop_latency.md), and takes a tenth of torch's time for a single state. The
+    arrays are views of the network's parameters, so weights copied into the network in place
+    are seen at once. :meth:`of` gives None for what it does not cover (convolutional and
+    ego_mlp networks, a GPU, a network in training mode).
     """
 
     def __init__(self, layers, value, move_costs, featurize):

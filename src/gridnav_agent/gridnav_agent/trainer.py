@@ -219,7 +219,8 @@ class Trainer:
         x = world.inputs(obs) if world else featurized(self.featurize, obs)
         if self.policy_net is not self.learner.online:
             with torch.no_grad():
-                return self.policy_net(torch.as_tensor(x, dtype=torch.float32, device=self.learner.device)).argmax(dim=1).cpu().numpy()
+                q = self.policy_net(torch.as_tensor(x, dtype=torch.float32, device=self.learner.device))
+            return q.argmax(dim=1).cpu().numpy()
         return self.learner.greedy(x)
 
     @property
@@ -228,7 +229,9 @@ class Trainer:
         ``policy_from_target`` the Polyak average of its recent weights, which moves less from one
         update to the next (the online net's greedy paths still flip between near-equal moves)."""
         learner = self.learner
-        return learner.target if self.preset.policy_from_target and learner.target is not learner.online else learner.online
+        if self.preset.policy_from_target and learner.target is not learner.online:
+            return learner.target
+        return learner.online
 
     def train_for(self, seconds: float = 0.25, on_eval: Callable[[dict], None] | None = None) -> Progress:
         """Play and learn for about ``seconds`` (or until the budget is spent)."""

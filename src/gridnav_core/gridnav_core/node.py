@@ -318,7 +318,6 @@ def watch_lifeline(on_lost: Callable[[], None] | None = None, grace: Callable[[]
     waits ``grace()`` seconds and then calls ``on_lost`` (default: SIGTERM to itself, which
     :func:`run` turns into a clean shutdown).
     """
-
     text = os.environ.pop(LIFELINE_ENV, "")
     try:
         fd = int(text)
