@@ -83,6 +83,12 @@ def moves_of(bridge, action):
     return len(re.findall(rf"move \d+: action {action} ", bridge.output()))
 
 
+def heard_from(bridge, action):
+    """Actions the bridge got from the publisher of ``action``: moves it made, and refusals while
+    another's move was under way (on a loaded machine the other publisher can keep it busy)."""
+    return moves_of(bridge, action) + len(re.findall(rf"refused action {action}\b", bridge.output()))
+
+
 def drive_session(tmp_path, hosts, bridge_env, stranger_env, local_moves=10, timeout=90.0):
     """Start bridge, local control and stranger; wait for ``local_moves`` moves of the control."""
     a, b, _ = hosts
@@ -98,10 +104,10 @@ def drive_session(tmp_path, hosts, bridge_env, stranger_env, local_moves=10, tim
             deadline = time.monotonic() + timeout
             while moves_of(bridge, 0) < local_moves:
                 assert time.monotonic() < deadline and bridge.alive(), bridge.output()[-2000:]
-                if moves_of(bridge, 4) and stranger_env.get("ROS_STATIC_PEERS"):
+                if heard_from(bridge, 4) and stranger_env.get("ROS_STATIC_PEERS"):
                     break   # the opt-in case only needs the stranger to be heard
                 time.sleep(0.05)
-            return moves_of(bridge, 0), moves_of(bridge, 4), bridge.output()
+            return moves_of(bridge, 0), heard_from(bridge, 4), bridge.output()
         finally:
             for proc in (stranger, local, bridge):
                 proc.stop(10.0)
@@ -113,7 +119,7 @@ def test_by_default_a_stranger_on_the_network_cannot_drive_the_robot(two_hosts, 
     assert local >= 10, out[-2000:]
     # Both publish at 10 Hz; the bridge takes whichever action comes when it is idle: had it heard
     # the stranger, about half of these moves would be the stranger's.
-    assert strange == 0, f"the stranger drove {strange} moves:\n{out[-2000:]}"
+    assert strange == 0, f"the bridge heard the stranger {strange} times:\n{out[-2000:]}"
 
 
 def test_with_static_peers_the_other_host_is_heard(two_hosts, tmp_path):

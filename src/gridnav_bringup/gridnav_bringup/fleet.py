@@ -313,11 +313,20 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
 
     def block(kind: str, total: int) -> tuple[list, float, str]:
         learning = kind == "train"
-        if not learning:   # every training episode the agents reported is in the learner before the freeze
-            reported = sum(bool(e.get("learning")) and e.get("outcome") != "unseen"
-                           for r in referees.values() for e in r.agent_episodes)
-            link.wait_for(lambda s: sum(x["training_episodes"] + x["ignored_episodes"] for x in s["robots"].values())
-                          >= reported, timeout=30.0)
+        if not learning:
+            # Every training episode is in the learner before the freeze, or it would be ignored:
+            # those the agents reported, and those refereed whose report is still on its way (on
+            # a loaded machine it can come after the referee has stopped waiting for it).
+            played = sum(r["phase"] == "train" and r["outcome"] != "stuck" for r in result["records"])
+
+            def heard_all(status) -> bool:
+                reported = sum(bool(e.get("learning")) and e.get("outcome") != "unseen"
+                               for r in referees.values() for e in r.agent_episodes)
+                heard = sum(x["training_episodes"] + x["ignored_episodes"] for x in status["robots"].values())
+                return heard >= max(reported, played)
+            if not link.wait_for(heard_all, timeout=30.0):
+                print(f"[{tag}] the learner has not heard every training episode's report within 30 s; "
+                      "freezing it anyway", flush=True)
         message = link.set_learning(learning)
         for name in sorted(alive):
             referees[name].set_learning(learning)
