@@ -45,6 +45,7 @@ bench: $(STAMP)
 	$(PY) bench/sim_throughput.py
 	$(PY) bench/perception_fps.py
 	$(PY) bench/loop_latency.py
+	$(PY) bench/loop_latency.py --modes separate --fastdds-profile config/fastdds.xml
 	$(PY) bench/learning.py
 	$(PY) bench/paper_preset_time.py
 	$(PY) bench/collect.py

@@ -6,7 +6,7 @@
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-ORDER = ["sim.md", "perception.md", "learning.md", "paper_preset_time.md", "loop_latency.md"]
+ORDER = ["sim.md", "perception.md", "learning.md", "paper_preset_time.md", "loop_latency.md", "loop_latency_profile.md"]
 
 
 def main() -> int:

@@ -241,7 +241,12 @@ def main() -> int:
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--sizes", nargs="+", default=["640x512", "320x256"])
     parser.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"])
+    parser.add_argument("--fastdds-profile", metavar="XML", default="",
+                        help="every process reads this Fast DDS profile (config/fastdds.xml: frames through shared "
+                             "memory); writes docs/bench/loop_latency_profile.md instead")
     args = parser.parse_args()
+    if args.fastdds_profile:   # before any participant exists, here or in a child (they inherit it)
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(args.fastdds_profile).resolve())
     with tempfile.TemporaryDirectory() as tmp:
         policy = make_policy(Path(tmp))
         results = []
@@ -255,19 +260,25 @@ def main() -> int:
                       f"p95 {res['p95']:.1f} ms, p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
                       + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
     modes = " ".join(args.modes)
-    lines = ["# Loop latency: camera frame to serial command", "",
+    profile = f" --fastdds-profile {args.fastdds_profile}" if args.fastdds_profile else ""
+    title = ("Loop latency with gridnav's Fast DDS profile (opt-in)" if profile
+             else "Loop latency: camera frame to serial command")
+    lines = [f"# {title}", "",
              f"Command: `.venv/bin/python bench/loop_latency.py --samples {args.samples} --sizes {' '.join(args.sizes)}"
-             f" --modes {modes}`  ",
+             f" --modes {modes}{profile}`  ",
              fragment.machine("Fast DDS (rmw_fastrtps_cpp)"), "",
              "Camera at 30 Hz (this script), perception, agent (infer mode) and the Firebird bridge writing to a "
              "pseudo-terminal; from a frame's publication to the first motor byte read from the line. "
              "*separate*: perception and the agent are processes of their own (bringup's default), the frame "
              "travels as a ROS message. *composed*: perception and the agent are nodes of the camera's process "
-             "with one executor (`ros2 run gridnav_core container perception agent`, `bringup --compose`), the "
+             "with one executor (`ros2 run gridnav_core container perception agent`; not yet selectable in bringup), the "
              "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both. "
-             "Every process reads gridnav's Fast DDS profile (config/fastdds.xml: a 4 MiB shared-memory segment, "
-             "so a frame does not go over UDP in fragments), and the agent's decision runs its network in NumPy "
-             "(gridnav_agent.networks.NumpyForward).",
+             "The agent's decision runs its network in NumPy (gridnav_agent.networks.NumpyForward). "
+             + ("Every process reads the Fast DDS profile named (config/fastdds.xml: a 4 MiB shared-memory segment, "
+                "so a frame does not go over loopback UDP in fragments; not the default, docs/interfaces.md)."
+                if profile else "Fast DDS's default transports (a frame bigger than its 512 KiB shared-memory "
+                "segment goes over loopback UDP; `--fastdds-profile config/fastdds.xml` measures the opt-in profile, "
+                "loop_latency_profile.md)."),
              "",
              "| frame size | mode | samples | median | p95 | p99 | max | median hops: frame to grid state, to byte |",
              "|---|---|---|---|---|---|---|---|"]
@@ -277,7 +288,7 @@ def main() -> int:
     for r in results:
         lines.append(f"- {r['size']}, {r['mode']}: p95 {r['p95']:.1f} ms, "
                      f"{'met' if r['p95'] <= GOAL_P95_MS else 'NOT met'}.")
-    fragment.write("loop_latency.md", lines)
+    fragment.write("loop_latency_profile.md" if profile else "loop_latency.md", lines)
     return 0
 
 

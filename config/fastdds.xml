@@ -1,14 +1,21 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  gridnav's Fast DDS profile: every gridnav process reads it (FASTRTPS_DEFAULT_PROFILES_FILE,
-  set by gridnav_core.node.apply_transport_default) unless you named a profile of your own.
+  gridnav's Fast DDS profile: OPT-IN. Nothing reads it unless you point Fast DDS at it:
+      export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/config/fastdds.xml
+  (in every shell that starts gridnav or ROS 2 processes; docs/interfaces.md).
 
-  Why: Fast DDS's default shared-memory segment is 512 KiB, and a bigger message goes over
-  loopback UDP in 64 KiB fragments instead. A 640x512 camera frame is 983 KB: between
-  processes it took 17 ms that way, against 7 ms through a 4 MiB segment (the frame-to-state
-  hop of docs/bench/loop_latency.md). A segment is a sparse file in /dev/shm: only what is
-  written to it takes memory. Frames bigger than a quarter of it (about 1280x1024) fall back
-  to UDP as before: raise segment_size for bigger cameras.
+  What it does: Fast DDS's default shared-memory segment is 512 KiB, and a bigger message goes
+  over loopback UDP in 64 KiB fragments instead. A 640x512 camera frame is 983 KB: between
+  processes it took 17 ms that way, against 7 ms through this profile's 4 MiB segment
+  (docs/bench/loop_latency_profile.md). A segment is a sparse file in /dev/shm: only what is
+  written to it takes memory. Frames bigger than about 1280x1024 fall back to UDP as before.
+
+  Why it is not the default: with it, camera frames travel through shared memory, and in Fast
+  DDS 2.14 a reader killed with SIGKILL can leave big-data shared-memory delivery broken for
+  the processes after it (eProsima/Fast-DDS issue 5469). In gridnav's own test suite, with this
+  profile on, one run out of four saw perception receive no frame for 20 s. Over UDP a frame
+  is slower but such a kill does not stop the camera. The composed mode (ros2 run gridnav_core container) meets
+  the 15 ms loop without it.
 
   The transports are Fast DDS's defaults otherwise (shared memory and UDPv4); discovery
   (ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS) is left to the RMW as ever.

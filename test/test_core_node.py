@@ -197,21 +197,14 @@ def test_a_failed_take_without_a_stop_is_logged_and_survived(monkeypatch):
     assert any("the executor failed: RuntimeError" in line for line in logged), logged
 
 
-def test_gridnav_s_fast_dds_profile_is_used_unless_the_user_named_one(tmp_path):
+def test_the_shipped_fast_dds_profile_is_well_formed_and_holds_two_frames():
+    """config/fastdds.xml is opt-in (docs/interfaces.md): a user who points Fast DDS at it gets a
+    default participant profile whose shared-memory segment holds two 640x512 frames."""
     import xml.etree.ElementTree as ET
 
-    from gridnav_core.node import FASTDDS_PROFILE_ENV, apply_transport_default
-    env: dict = {}
-    apply_transport_default(env)
-    profile = Path(env[FASTDDS_PROFILE_ENV])
+    from gridnav_core import config
     ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-    root = ET.parse(profile).getroot()
+    root = ET.parse(config.config_path("fastdds.xml")).getroot()
     segment = root.find(".//dds:transport_descriptor[dds:type='SHM']/dds:segment_size", ns)
-    assert int(segment.text) >= 2 * 640 * 512 * 3        # two 640x512 frames in flight
+    assert int(segment.text) >= 2 * 640 * 512 * 3
     assert root.find(".//dds:participant[@is_default_profile='true']", ns) is not None
-    own = {FASTDDS_PROFILE_ENV: str(tmp_path / "mine.xml")}
-    apply_transport_default(own)
-    assert own == {FASTDDS_PROFILE_ENV: str(tmp_path / "mine.xml")}
-    newer = {"FASTDDS_DEFAULT_PROFILES_FILE": "x.xml"}
-    apply_transport_default(newer)
-    assert FASTDDS_PROFILE_ENV not in newer

@@ -55,29 +55,12 @@ def apply_discovery_default(environ: dict | None = None) -> None:
     environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
 
 
-#: Where Fast DDS 2.x (the PyPI wheels' 2.14) looks for an XML profile; 3.x reads the FASTDDS_ name.
-FASTDDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
-
-
-def apply_transport_default(environ: dict | None = None) -> None:
-    """Have Fast DDS read gridnav's profile (config/fastdds.xml: camera frames through shared
-    memory, not UDP fragments) unless the user named a profile of their own."""
-    environ = os.environ if environ is None else environ
-    if environ.get(FASTDDS_PROFILE_ENV) or environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
-        return
-    try:
-        environ[FASTDDS_PROFILE_ENV] = str(config.config_path("fastdds.xml"))
-    except config.ConfigError:   # a GRIDNAV_CONFIG_DIR of the user's without it: Fast DDS's defaults
-        pass
-
-
 def new_context(domain_id: int | None = None, args: Sequence[str] | None = None, signal_handlers: bool = False):
     """An initialised rclpy context of its own (tools, probes, bringup's watcher)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     apply_discovery_default()
-    apply_transport_default()
     take_back_sigint()
     context = rclpy.Context()
     rclpy.init(args=list(args or []), context=context, domain_id=domain_id,
@@ -373,7 +356,6 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     apply_discovery_default()
-    apply_transport_default()
     take_back_sigint()   # until the handler below is in place
     context = rclpy.Context()
     try:
