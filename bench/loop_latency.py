@@ -271,7 +271,7 @@ def main() -> int:
              "pseudo-terminal; from a frame's publication to the first motor byte read from the line. "
              "*separate*: perception and the agent are processes of their own (bringup's default), the frame "
              "travels as a ROS message. *composed*: perception and the agent are nodes of the camera's process "
-             "with one executor (`ros2 run gridnav_core container perception agent`; not yet selectable in bringup), the "
+             "with one executor (`bringup --compose`, `ros2 run gridnav_core container perception agent`), the "
              "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both. "
              "The agent's decision runs its network in NumPy (gridnav_agent.networks.NumpyForward). "
              + ("Every process reads the Fast DDS profile named (config/fastdds.xml: a 4 MiB shared-memory segment, "

@@ -45,11 +45,11 @@ def seed_with_turns(obstacles=4):
 SEED = seed_with_turns()
 
 
-def bringup_file(tmp_path, **sim):
+def bringup_file(tmp_path, stand_in_agent=True, **sim):
     """config/bringup.yaml with the stand-in agent and a few sim parameters for a short test."""
     data = yaml.safe_load((REPO / "config" / "bringup.yaml").read_text())
     for entry in data["nodes"]:
-        if entry["name"] == "agent":
+        if entry["name"] == "agent" and stand_in_agent:
             entry.pop("executable")
             entry["command"] = [sys.executable, str(HERE), "--stand-in-agent"]
             entry["parameters"] = {"mode": "infer"}
@@ -108,6 +108,42 @@ def test_the_whole_graph_plays_episodes_and_stops_by_itself(tmp_path, domain_id)
         assert all(gone(p) for p in pids.values())
     finally:
         bringup.kill()
+
+
+def test_compose_runs_sim_perception_and_agent_in_one_process(tmp_path, domain_id):
+    from gridnav_agent.trainer import RunSettings, Trainer
+    t = Trainer(RunSettings(scenario="fixed-dynamic", obstacles=2, episodes=100, preset="paper", eval_every=0,
+                            test_episodes=10, run_dir=str(tmp_path / "run"), tensorboard=False))
+    while not t.done:
+        t.train_for(5)
+    policy = t.finish()
+    bringup = NodeProcess("bringup", "--config", str(bringup_file(tmp_path, stand_in_agent=False)), "--compose",
+                          "--policy", str(policy), "--domain-id", str(domain_id), "--time-scale", str(SCALE),
+                          "--episodes", "2", domain_id=domain_id, cwd=tmp_path)
+    try:
+        pids = child_pids(bringup, ["sim", "firebird_bridge"])
+        assert bringup.proc.wait(120) == 0, bringup.output()[-4000:]
+        text = bringup.output()
+        assert re.search(r"started sim \(pid \d+\): container sim perception agent ", text)
+        assert not re.search(r"started (perception|agent) ", text)            # no processes of their own
+        assert re.search(r"\[sim\] +\[INFO\].*\[perception\]", text)          # ... they log from the container
+        assert re.search(r"\[sim\] +\[INFO\].*\[agent\]: infer mode", text)
+        assert re.search(r"\[firebird_bridge\] +\[INFO\].*move 1: action \d", text)
+        assert len(re.findall(r"\[bringup\] episode \d/2: \w+ after \d+ moves", text)) == 2
+        assert "exit statuses: sim 0, firebird_bridge 0" in text
+        assert all(gone(p) for p in pids.values())
+    finally:
+        bringup.kill()
+
+
+def test_compose_needs_installed_nodes(tmp_path, domain_id):
+    proc = NodeProcess("bringup", "--config", str(bringup_file(tmp_path)), "--compose", "--policy", "x.pt",
+                       "--domain-id", str(domain_id), domain_id=domain_id, cwd=tmp_path)
+    try:
+        assert proc.proc.wait(60) == 2, proc.output()
+        assert "--compose: node 'agent'" in proc.output() and "Traceback" not in proc.output()
+    finally:
+        proc.kill()
 
 
 def test_ctrl_c_shuts_everything_down_cleanly(tmp_path, domain_id):

@@ -38,6 +38,8 @@ import threading
 import time
 from pathlib import Path
 
+import yaml
+
 from gridnav_core import config, interfaces as ifc
 from gridnav_core.node import new_context, watch_lifeline
 
@@ -90,6 +92,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                          "(default: the viz node's, 8765; -1: any free port)")
     ap.add_argument("--record", metavar="DIR",
                     help="record the whole session into the new rosbag2 bag folder DIR (ros2 bag record -a, MCAP)")
+    ap.add_argument("--compose", action="store_true",
+                    help="run the frames' producer (sim or camera), perception and the agent as nodes of one "
+                         "process (gridnav_core's container): frames and states go between them as arrays, "
+                         "not through DDS (loop latency: docs/interfaces.md)")
     args = ap.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         ap.error("--episodes must be at least 1")
@@ -224,7 +230,44 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
                          else [str(a) for a in e["command"]]) + arguments
         except supervise.SuperviseError as exc:
             raise BringupError(str(exc)) from None
+    if getattr(args, "compose", False):
+        chosen = compose(chosen, path)
     return chosen, settings
+
+
+#: What --compose puts in one process: the frames' producer, their reader and the agent.
+COMPOSED = (SIM, CAMERA, "perception", "agent")
+
+
+def compose(chosen: list[dict], path) -> list[dict]:
+    """``chosen`` with the producer, perception and the agent merged into one container entry.
+
+    The entry keeps the producer's name (sim or camera), so what bringup does with that node
+    (the sim's serial port line, its episodes, stopping it after the bridge) holds for the
+    container; it takes over the agent's hold (``pause_service``, ``record_first``).
+    """
+    from gridnav_core.container import known_nodes
+
+    inside = [e for e in chosen if e["name"] in COMPOSED]
+    names = [e["name"] for e in inside]
+    if "perception" not in names or "agent" not in names or len(names) < 3:
+        raise BringupError(f"--compose needs the sim or the camera, perception and the agent; {path} starts "
+                           f"{', '.join(names) or 'none of them'}")
+    known = known_nodes()
+    for e in inside:
+        if e.get("executable") != e["name"] or e["name"] not in known or e.get("arguments"):
+            raise BringupError(f"--compose: node {e['name']!r} of {path} is not the installed {e['name']} node "
+                               "(a container starts installed nodes by name)")
+    try:
+        container = supervise.find_executable("container")
+    except supervise.SuperviseError as exc:
+        raise BringupError(str(exc)) from None
+    agent = next(e for e in inside if e["name"] == "agent")
+    merged = {"name": names[0], "argv": [container, *names], "parameters": {},
+              "sections": {e["name"]: dict(e["parameters"]) for e in inside},
+              **{k: agent[k] for k in ("pause_service", "record_first") if k in agent}}
+    first = chosen.index(inside[0])
+    return [*chosen[:first], merged, *(e for e in chosen[first:] if e["name"] not in COMPOSED)]
 
 
 def check_port(port: str) -> str:
@@ -400,14 +443,22 @@ class Bringup:
                     if port is None:
                         return
                 params = {k: (port if v == "{serial_port}" else v) for k, v in params.items()}
-            params_file = (supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
-                           if spec.get("ros_args", True) else None)
+            if "sections" in spec:   # a container (--compose): one section per node
+                params = {f"{node}.{k}": v for node, section in spec["sections"].items() for k, v in section.items()}
+                params_file = tmp / f"{spec['name']}.yaml"
+                params_file.write_text(yaml.safe_dump({f"/**/{node}": {"ros__parameters": section}
+                                                       for node, section in spec["sections"].items()},
+                                                      sort_keys=False))
+            else:
+                params_file = (supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
+                               if spec.get("ros_args", True) else None)
             child = Child(dict(spec), params_file, env, self.out, self.lock, width, params,
                           getattr(self.args, "namespace", ""))
             self.children.append(child)
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
-            self.say(f"started {spec['name']} (pid {child.proc.pid}): {Path(spec['argv'][0]).name}"
-                     + (f" {shown}" if shown else ""))
+            program = " ".join([Path(spec["argv"][0]).name, *spec["argv"][1:]]) if "sections" in spec \
+                else Path(spec["argv"][0]).name   # a container: which nodes it holds
+            self.say(f"started {spec['name']} (pid {child.proc.pid}): {program}" + (f" {shown}" if shown else ""))
             recording = any(c.name == RECORDER for c in self.children)
             counting = self.episode_topic is ifc.AGENT_EPISODE   # the held node (the agent) publishes them
             if spec.get("pause_service") and (recording or counting):
