@@ -164,6 +164,31 @@ def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episo
     assert "exit statuses: camera 0, perception 0, agent 0, firebird_bridge 0, viz 0" in text
 
 
+def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, domain_id):
+    """--camera --compose: camera, perception and the agent in one container process."""
+    from gridnav_firebird.emulator import RecordingFirmware
+    video = tmp_path / "arena.avi"
+    render_video(video, 15.0)
+    with RecordingFirmware() as robot:
+        bringup = NodeProcess("bringup", "--camera", str(video), "--port", robot.device_path, "--episodes", "2",
+                              "--time-scale", str(SCALE), "--policy", str(policy), "--compose",
+                              "--domain-id", str(domain_id), domain_id=domain_id, cwd=tmp_path)
+        try:
+            assert bringup.proc.wait(150) == 0, bringup.output()[-4000:]
+        finally:
+            bringup.kill()
+        commands = [c for _, c in robot.snapshot()]
+    text = bringup.output()
+    assert re.search(r"started camera \(pid \d+\): container camera perception agent ", text)
+    assert re.search(rf"camera\.source:={re.escape(str(video))}", text)
+    assert not re.search(r"started (perception|agent) ", text)
+    moves = re.findall(r"\[firebird_bridge\].*move (\d+): action (\d)", text)
+    assert len(moves) >= 2 and commands[-1] == "stop", (moves, commands)
+    outcomes = re.findall(r"\[bringup\] episode (\d+)/2: (\w+) after (\d+) moves", text)
+    assert len(outcomes) == 2 and all(o == "success" for _, o, _ in outcomes), outcomes
+    assert "exit statuses: camera 0, firebird_bridge 0" in text
+
+
 # ------------------------------------------------------------------ record and replay
 def bag_messages(folder: Path) -> dict[str, list[tuple[int, object]]]:
     import importlib
