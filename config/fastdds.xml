@@ -14,7 +14,7 @@
   DDS 2.14 a reader killed with SIGKILL can leave big-data shared-memory delivery broken for
   the processes after it (eProsima/Fast-DDS issue 5469). In gridnav's own test suite, with this
   profile on, one run out of four saw perception receive no frame for 20 s. Over UDP a frame
-  is slower but such a kill does not stop the camera. The composed mode (bringup --compose) meets
+  is slower but such a kill does not stop the camera. The composed mode (bringup with its compose option) meets
   the 15 ms loop without it.
 
   The transports are Fast DDS's defaults otherwise (shared memory and UDPv4); discovery
