@@ -62,6 +62,11 @@ def test_sim_perception_and_agent_follow_the_arena_size(window_policy, bigger_ar
         assert [(d.label, d.size) for d in msg.layout.dim] == [("rows", ROWS), ("cols", COLS), ("bits", 3)]
         actions = probe.wait_for_count("/" + ifc.ACTION.name, 3, timeout=60)
         assert all(0 <= a.data < 8 for a in actions)
+        # The probe may find the sim after perception (discovery under load): compare only the
+        # states perception published once the probe was hearing the sim too.
+        probe.wait_for("/" + ifc.SIM_GRID_STATE.name, timeout=60)
+        probe.clear("/" + ifc.GRID_STATE.name)
+        probe.wait_for_count("/" + ifc.GRID_STATE.name, 3, timeout=60)
         # What perception read off the frames is the sim's own state of the bigger arena: every
         # obstacle layout it published is one the sim had (the sim's comes first, from the same frame).
         obstacle = GridSpec.from_config().obstacle_bit
