@@ -128,24 +128,30 @@ def render_video(path: Path, rate: float) -> None:
     writer.release()
 
 
-def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episodes(policy, tmp_path, domain_id,
-                                                                                   probe):
+def drive_real_robot_graph(policy, tmp_path, domain_id, *options):
+    """bringup --camera on a rendered video and --port on an emulated robot, 2 episodes; it must
+    exit 0. The video, the robot's port, bringup's output and the robot's commands."""
     from gridnav_firebird.emulator import RecordingFirmware
     video = tmp_path / "arena.avi"
     render_video(video, 15.0)
-    probe.subscribe(ifc.AGENT_EPISODE)
     with RecordingFirmware() as robot:
         bringup = NodeProcess("bringup", "--camera", str(video), "--port", robot.device_path, "--episodes", "2",
-                              "--time-scale", str(SCALE), "--policy", str(policy), "--foxglove", "-1",
+                              "--time-scale", str(SCALE), "--policy", str(policy), *options,
                               "--domain-id", str(domain_id), domain_id=domain_id, cwd=tmp_path)
         try:
             assert bringup.proc.wait(150) == 0, bringup.output()[-4000:]
         finally:
             bringup.kill()
         commands = [c for _, c in robot.snapshot()]
-    text = bringup.output()
+    return video, robot.device_path, bringup.output(), commands
+
+
+def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episodes(policy, tmp_path, domain_id,
+                                                                                   probe):
+    probe.subscribe(ifc.AGENT_EPISODE)
+    video, port, text, commands = drive_real_robot_graph(policy, tmp_path, domain_id, "--foxglove", "-1")
     assert "started sim" not in text and re.search(rf"started camera .*source:={re.escape(str(video))}", text)
-    assert re.search(rf"started firebird_bridge .*port:={re.escape(robot.device_path)}", text)
+    assert re.search(rf"started firebird_bridge .*port:={re.escape(port)}", text)
     # The motor bytes reached the robot's port: drives, each move ended by a stop, the parting stop last.
     moves = re.findall(r"\[firebird_bridge\].*move (\d+): action (\d)", text)
     assert len(moves) >= 2 and commands.count("forward") >= len(moves) - 1, (moves, commands)
@@ -166,19 +172,7 @@ def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episo
 
 def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, domain_id):
     """--camera --compose: camera, perception and the agent in one container process."""
-    from gridnav_firebird.emulator import RecordingFirmware
-    video = tmp_path / "arena.avi"
-    render_video(video, 15.0)
-    with RecordingFirmware() as robot:
-        bringup = NodeProcess("bringup", "--camera", str(video), "--port", robot.device_path, "--episodes", "2",
-                              "--time-scale", str(SCALE), "--policy", str(policy), "--compose",
-                              "--domain-id", str(domain_id), domain_id=domain_id, cwd=tmp_path)
-        try:
-            assert bringup.proc.wait(150) == 0, bringup.output()[-4000:]
-        finally:
-            bringup.kill()
-        commands = [c for _, c in robot.snapshot()]
-    text = bringup.output()
+    video, _, text, commands = drive_real_robot_graph(policy, tmp_path, domain_id, "--compose")
     assert re.search(r"started camera \(pid \d+\): container camera perception agent ", text)
     assert re.search(rf"camera\.source:={re.escape(str(video))}", text)
     assert not re.search(r"started (perception|agent) ", text)
