@@ -26,6 +26,13 @@ policy: null
 startup_timeout: 30.0
 # Seconds a process gets to exit after SIGINT before it is killed.
 shutdown_timeout: 10.0
+# The bridge's heartbeat (nodes with `heartbeat: true`): it writes a byte to a pipe of
+# bringup's every heartbeat_period seconds from its executor. After heartbeat_timeout
+# seconds without one (a frozen or hung bridge; a dead one is seen at once), bringup
+# sends the stop byte to the robot itself, reports the episode aborted, kills the
+# bridge and stops the graph (exit 1). Wall-clock seconds, not time-scaled.
+heartbeat_period: 0.05
+heartbeat_timeout: 0.3
 
 # Started in this order, each with the parameters below (written to a
 # temporary ROS parameter file, passed with --ros-args --params-file).
@@ -35,7 +42,8 @@ shutdown_timeout: 10.0
 # sim modes it runs in), enabled, time_scaled (parameters that are durations,
 # divided by --time-scale, with their defaults read from the node's own
 # parameter file, defaults_file), ros_args (false: a tool, not a node; no
-# parameter file), pause_service and record_first (see the agent).
+# parameter file), pause_service and record_first (see the agent), heartbeat (see
+# the bridge).
 # Placeholders: "{policy}" (the policy file), "{serial_port}" (the sim's
 # pseudo-terminal, or --port), "{camera}" (--camera's SOURCE), "{record_dir}"
 # (--record's DIR). On shutdown everything but the sim and the recorder stops
@@ -73,6 +81,7 @@ nodes:
   - name: firebird_bridge
     executable: firebird_bridge
     modes: [serial]
+    heartbeat: true         # watched by bringup: see heartbeat_timeout
     parameters:
       port: "{serial_port}" # the sim's pseudo-terminal, or --port
     time_scaled: [turn_time_per_45deg, drive_time_per_cell, pause_after_turn, min_turn_time]

@@ -17,8 +17,10 @@
   is slower but such a kill does not stop the camera. The composed mode (bringup with its compose option) meets
   the 15 ms loop without it.
 
-  The transports are Fast DDS's defaults otherwise (shared memory and UDPv4); discovery
-  (ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS) is left to the RMW as ever.
+  It keeps the graph on this host as gridnav's default profile does (config/fastdds_localhost.xml,
+  docs/security.md): shared memory and UDP on the loopback interface only, so opting in for
+  speed never lets another host in. For a graph opened to other hosts (ROS_STATIC_PEERS) with
+  the big segment, use config/fastdds_network.xml instead: the same, with UDP on every interface.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -32,6 +34,9 @@
       <transport_descriptor>
         <transport_id>gridnav_udp</transport_id>
         <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="gridnav" is_default_profile="true">

@@ -70,6 +70,16 @@
     # from the position in /robot_pose, which takes out the sideways drift of earlier moves
     # (without a fresh pose, the move is planned as for heading).
     aim: heading
+    # Seconds between two writes of the motion byte in force during a move (0: each
+    # byte once, as the stock firmware needs). For a firmware with a command timeout
+    # (it stops the motors after a silence; docs/firebird.md, "Safety"): keep this at
+    # most half that timeout, so a healthy move is never cut and a frozen PC stops it.
+    resend_period: 0.2
+    # The drive check (cells; 0 = off): after a drive that moved the measured position
+    # at least this far, a displacement more than 90 degrees from the heading the bridge
+    # drove on engages the emergency stop. The heading is wrong then: a camera whose
+    # frames are bgr8 labelled rgb8, a marker mounted backwards, or motors wired in reverse.
+    heading_check_min_cells: 0.3
 
     # Seconds between two /diagnostics reports (port, connected, moves,
     # errors, last byte, emergency stop); 0 = none.

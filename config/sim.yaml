@@ -47,6 +47,10 @@
     # Serial mode: how often (Hz) the pseudo-terminal is read; every command
     # byte is stamped with the time of the read that found it.
     poll_rate: 100.0
+    # Serial mode: the emulated firmware's command timeout (s, wall clock): the motors
+    # stop by themselves once no byte has come for this long while they run. 0: none,
+    # as the stock firmware (a motion byte stays in force). docs/firebird.md, "Safety".
+    firmware_command_timeout_s: 0.0
     # Seconds between two log lines about the same kind of refused input.
     log_throttle_s: 1.0
     # Seconds between two /diagnostics reports (mode, world, episode, moves);

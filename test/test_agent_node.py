@@ -1,6 +1,7 @@
 """The agent node as a process: one action per step, episodes, train mode, bad input."""
 
 import json
+import re
 import subprocess
 import time
 
@@ -159,6 +160,84 @@ def test_pause_holds_the_robot_between_moves(domain_id, probe, policy_file):
     robot.next_action((3, 5), [(2, 2)])
     arrivals = [t for t, m in probe._messages["/action"]]
     assert len(arrivals) == 2 and arrivals[1] >= released_at, "an action came while paused"
+    node.stop()
+
+
+def test_an_emergency_stop_pauses_the_agent_and_its_release_never_moves_the_robot(domain_id, probe, policy_file):
+    """The bridge's latched stop, as the agent sees it on firebird/status: paused at once; released, it
+    stays paused however long fresh pictures come (the old agent acted again once move_timeout had
+    passed); resuming is refused while the stop is engaged, and works once it is released."""
+    move_timeout = 1.0
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file),
+                                                            "move_timeout": move_timeout})
+    robot = Robot(probe)
+    status = probe.publisher(ifc.FIREBIRD_STATUS)
+    status.publish(String(data=ifc.FIREBIRD_IDLE))
+    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(status)
+    robot.next_action((4, 5), [(2, 2)])                 # a move under way...
+    status.publish(String(data=ifc.FIREBIRD_ESTOP))     # ...and the bridge drops it: no /move_done will come
+    node.wait_for_output(r"emergency stop engaged on firebird/status: paused")
+    refused = probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=False))
+    assert not refused.success and "release it first" in refused.message
+    status.publish(String(data=ifc.FIREBIRD_IDLE))      # released
+    node.wait_for_output(r"emergency stop released; still paused")
+    released_at = time.monotonic()
+    while time.monotonic() < released_at + 3 * move_timeout:   # long past the old restart
+        robot.show((4, 5), [(2, 2)])
+        time.sleep(0.05)
+    assert len(robot.actions()) == 1, "the robot was moved after the release, with nobody resuming it"
+    assert probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=False)).message == "running"
+    robot.next_action((4, 5), [(2, 2)])
+    # A fault cuts the episode off (bringup's call without a sim): reported aborted, and paused.
+    reply = probe.call(ifc.AGENT_ABORT)
+    assert reply.success and "aborted" in reply.message, reply.message
+    episode = json.loads(probe.wait_for("/agent/episode").data)
+    assert episode["outcome"] == ifc.ABORTED
+    node.stop()
+
+
+def test_each_kind_of_bad_grid_state_gets_its_own_line(domain_id, probe, policy_file):
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
+    robot = Robot(probe)
+    probe.wait_for_subscriber(robot.states)
+    good = SPEC.encode((4, 5), [(2, 2)], dtype=np.uint8)
+    k = SPEC.bits_per_cell
+
+    def with_bits(changes):
+        bits = good.copy()
+        for cell, bit, value in changes:
+            bits[k * SPEC.index(cell) + bit] = value
+        msg = grid_msg((4, 5), [(2, 2)])
+        msg.data = bits.tobytes()
+        return msg
+
+    def relabelled(labels, sizes):
+        msg = grid_msg((4, 5), [(2, 2)])
+        for dim, label, size in zip(msg.layout.dim, labels, sizes):
+            dim.label, dim.size = label, size
+        return msg
+
+    bad = {
+        "no robot cell": with_bits([((4, 5), SPEC.agent_bit, 0)]),
+        "2 robot cells": with_bits([((6, 6), SPEC.agent_bit, 1)]),
+        "not the goal line": with_bits([((5, 5), SPEC.goal_bit, 1)]),
+        "obstacle on the goal line": with_bits([((0, 3), SPEC.obstacle_bit, 1)]),
+        "values up to 7": UInt8MultiArray(data=bytes([7]) * SPEC.n_features),
+        "got 10 values": UInt8MultiArray(data=bytes(10)),
+        "got 0 values": UInt8MultiArray(data=b""),
+        "got 300 values": UInt8MultiArray(data=bytes(300)),
+        "got rows 9": relabelled(("rows", "cols", "bits"), (9, 10, 3)),
+        "got rows 8 x cols 11": relabelled(("rows", "cols", "bits"), (8, 11, 3)),
+        "got rows 8 x cols 10 x bits 4": relabelled(("rows", "cols", "bits"), (8, 10, 4)),
+        "got height 8": relabelled(("height", "width", "bits"), (8, 10, 3)),
+    }
+    # One after the other (the state topic keeps only the newest message), each kind has its own line
+    # though they come within a second or two: one throttle for all of them showed only the first.
+    for text, msg in bad.items():
+        robot.states.publish(msg)
+        node.wait_for_output(re.escape(text))
+    robot.next_action((4, 5), [(2, 2)])   # and the node goes on
     node.stop()
 
 

@@ -31,8 +31,10 @@ LATE = 1.0        # s: how late a loaded machine may be (timers fire late, never
 
 
 def params(port, **extra):
+    # Each byte of a plan once (resend_period 0): these tests read the plan off the line; the resend
+    # for a firmware with a command timeout has its own test.
     base = dict(port=str(port), turn_time_per_45deg=TURN, drive_time_per_cell=DRIVE, pause_after_turn=SETTLE,
-                min_turn_time=0.05, cmd_timeout=30.0, reconnect_period=0.3, pose_timeout=0.5)
+                min_turn_time=0.05, cmd_timeout=30.0, reconnect_period=0.3, pose_timeout=0.5, resend_period=0.0)
     base.update(extra)
     return base
 
@@ -316,7 +318,7 @@ def test_the_emergency_stop_stops_at_once_and_refuses_every_action_until_release
         bridge.wait_for_output(r"refused action 2: emergency stop engaged")
         assert not any(c in ("forward", "left", "right") for _, c in robot.log(t_stop)), robot.log(t_stop)
         t_release = time.monotonic()
-        assert probe.call(ifc.ESTOP, request=SetBool.Request(data=False)).message == "emergency stop released"
+        assert probe.call(ifc.ESTOP, request=SetBool.Request(data=False)).message.startswith("emergency stop released")
         probe.wait_for("/firebird/status", lambda m: m.data == "idle", since=t_release)
         action.publish(UInt8(data=N))
         robot.wait(lambda log: any(c == "forward" for _, c in log), timeout=5, since=t_release)

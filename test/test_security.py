@@ -6,6 +6,11 @@ start it, with no discovery setting of its own: the default comes from gridnav's
 plumbing. Host B runs a stranger: a plain rclpy publisher of ``/action`` with ROS's stock
 settings. A second publisher in host A sends other actions, the positive control: the bridge
 is up and discovering. Then the same with the opt-in, ``ROS_STATIC_PEERS`` on both hosts.
+
+The one-sided case: the stranger names host A in its own ``ROS_STATIC_PEERS`` and host A names
+nobody. Network namespaces share ``/dev/shm`` (and so could meet through Fast DDS's shared
+memory, which a real second host cannot), so the stranger gets a private tmpfs there
+(``unshare -m``): what is tested is what crosses the network.
 """
 
 import os
@@ -69,12 +74,19 @@ def two_hosts():
             run("ip", "netns", "del", ns, check=False)
 
 
-def in_host(ns, argv, env, log):
+def in_host(ns, argv, env, log, private_shm=False):
+    if private_shm:   # its own /dev/shm, as a process of another machine has
+        argv = ["unshare", "-m", "sh", "-c", 'mount -t tmpfs tmpfs /dev/shm && exec "$@"', "sh", *argv]
     return supervise.Process(["ip", "netns", "exec", ns, *argv], env=env, log_path=log)
 
 
+#: What a process's environment says about discovery and Fast DDS profiles: none of the test's own.
+DISCOVERY_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                       "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
 def clean_env(**extra):
-    env = {k: v for k, v in os.environ.items() if k not in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS")}
+    env = {k: v for k, v in os.environ.items() if k not in DISCOVERY_VARIABLES}
     env.update(ROS_DOMAIN_ID="7", PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0", **extra)
     return env
 
@@ -89,7 +101,7 @@ def heard_from(bridge, action):
     return moves_of(bridge, action) + len(re.findall(rf"refused action {action}\b", bridge.output()))
 
 
-def drive_session(tmp_path, hosts, bridge_env, stranger_env, local_moves=10, timeout=90.0):
+def drive_session(tmp_path, hosts, bridge_env, stranger_env, local_moves=10, timeout=90.0, private_shm=False):
     """Start bridge, local control and stranger; wait for ``local_moves`` moves of the control."""
     a, b, _ = hosts
     with RecordingFirmware() as robot:
@@ -99,7 +111,7 @@ def drive_session(tmp_path, hosts, bridge_env, stranger_env, local_moves=10, tim
                          bridge_env, tmp_path / "bridge.log")
         local = in_host(a, [sys.executable, "-c", PUBLISHER, "0", "local_control"], bridge_env, tmp_path / "local.log")
         stranger = in_host(b, [sys.executable, "-c", PUBLISHER, "4", "stranger"], stranger_env,
-                           tmp_path / "stranger.log")
+                           tmp_path / "stranger.log", private_shm)
         try:
             deadline = time.monotonic() + timeout
             while moves_of(bridge, 0) < local_moves:
@@ -129,3 +141,18 @@ def test_with_static_peers_the_other_host_is_heard(two_hosts, tmp_path):
     local, strange, out = drive_session(tmp_path, two_hosts, bridge_env, stranger_env, local_moves=1000,
                                         timeout=90.0)
     assert strange >= 1, f"the peer was never heard ({local} local moves):\n{out[-2000:]}"
+
+
+@pytest.mark.parametrize("profile", ["default", "fastdds.xml"])
+def test_a_stranger_that_names_this_host_as_its_peer_is_not_heard(two_hosts, tmp_path, profile):
+    """One-sided: the stranger sets ROS_STATIC_PEERS to host A; host A opened nothing. With gridnav's
+    default, and with the opt-in speed profile (config/fastdds.xml), nothing from host B arrives."""
+    from gridnav_core import config
+
+    a, b, ips = two_hosts
+    bridge_env = clean_env() if profile == "default" else clean_env(
+        FASTRTPS_DEFAULT_PROFILES_FILE=str(config.config_path("fastdds.xml")))
+    stranger_env = clean_env(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=ips[a])
+    local, strange, out = drive_session(tmp_path, two_hosts, bridge_env, stranger_env, private_shm=True)
+    assert local >= 10, out[-2000:]
+    assert strange == 0, f"the bridge heard the one-sided stranger {strange} times:\n{out[-2000:]}"

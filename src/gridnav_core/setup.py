@@ -10,7 +10,9 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         # Each package installs its own config files (gridnav_core.config finds them there).
-        ("share/" + PACKAGE + "/config", ["../../config/gridnav.yaml", "../../config/fastdds.xml"]),
+        ("share/" + PACKAGE + "/config", ["../../config/gridnav.yaml", "../../config/fastdds.xml",
+                                             "../../config/fastdds_localhost.xml",
+                                             "../../config/fastdds_network.xml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.

@@ -4,9 +4,12 @@
     ros2 run gridnav_agent agent --ros-args -p mode:=train -p policy:=runs/fast/policy.pt -p run_dir:=runs/real
     ros2 run gridnav_agent agent --ros-args -r __ns:=/robot1 -p mode:=follow -p policy:=runs/fast/policy.pt
 
-Reads ``grid_state`` and ``move_done`` (the robot's count of finished moves);
-publishes ``action`` (0..7) and ``agent/episode`` (one JSON object per episode
-the agent saw end). In train mode, ``agent/set_learning`` switches between
+Reads ``grid_state``, ``move_done`` (the robot's count of finished moves) and
+``firebird/status``; publishes ``action`` (0..7) and ``agent/episode`` (one JSON
+object per episode the agent saw end). The emergency stop is latched here too: when
+the bridge says ``estop`` the agent pauses itself, and after the release it stays
+paused until a person resumes it (``agent/pause`` false), so a release never moves
+the robot by itself. In train mode, ``agent/set_learning`` switches between
 learning with exploration (true) and greedy testing without learning (false).
 In follow mode (a fleet, docs/fleet.md) the agent explores the same way but does not learn:
 it swaps in the newest weights of the fleet learner (``learner/weights`` in the namespace
@@ -35,7 +38,8 @@ from . import checkpoint, weights as wmsg
 from .fleet import Follower
 from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
-from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate
+from .devices import device_problem
+from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate, state_problem
 from .policy import check_serves, load_network, load_policy
 from .presets import NetworkSpec, load_preset
 
@@ -97,6 +101,9 @@ class AgentNode(Node):
         except (checkpoint.CheckpointError, ValueError) as exc:
             raise plumbing.ParameterError(str(exc)) from exc
         self.tracker = EpisodeTracker(self.spec, charge_goal_move=charge)
+        self._bad_states = plumbing.LogThrottle(5.0)   # one line per kind of bad state per 5 s
+        self._bridge_status: str | None = None          # the latest firebird/status, stored by its callback
+        self._estop_held = False                        # the tick has paused the agent for an engaged stop
         self._state: np.ndarray | None = None
         self._state_time = -float("inf")
         self.action_pub = self.create_publisher(UInt8, ifc.ACTION.name, ifc.ACTION.pub_qos())
@@ -111,6 +118,8 @@ class AgentNode(Node):
         self._detach = composition.attach(self.state_topic, self._on_state_array)
         self.create_subscription(ifc.MOVE_DONE.msg_type, ifc.MOVE_DONE.name, self._on_move_done,
                                  ifc.MOVE_DONE.sub_qos())
+        self.create_subscription(ifc.FIREBIRD_STATUS.msg_type, ifc.FIREBIRD_STATUS.name, self._on_bridge_status,
+                                 ifc.FIREBIRD_STATUS.sub_qos())
         if self.follower is not None:
             self._weights_data: bytes | None = None
             self.create_subscription(ifc.WEIGHTS.msg_type, ifc.WEIGHTS.absolute(p.learner_namespace),
@@ -120,6 +129,7 @@ class AgentNode(Node):
             self.create_service(ifc.SET_LEARNING.srv_type, ifc.SET_LEARNING.name, self._on_set_learning)
         self.paused = False
         self.create_service(ifc.AGENT_PAUSE.srv_type, ifc.AGENT_PAUSE.name, self._on_pause)
+        self.create_service(ifc.AGENT_ABORT.srv_type, ifc.AGENT_ABORT.name, self._on_abort)
         self.actions = 0
         self._latencies: list[float] = []   # s from each state's publication to its action, since the last report
         plumbing.publish_diagnostics(self, p.diagnostics_period_s, self._report)
@@ -148,8 +158,8 @@ class AgentNode(Node):
             plumbing.require(getattr(p, key) >= 1, name, f"{key} must be at least 1, got {getattr(p, key)}")
         for key in ("epsilon_decay_episodes", "learning_starts", "updates_per_move", "checkpoint_every"):
             plumbing.require(getattr(p, key) >= 0, name, f"{key} must be 0 or more, got {getattr(p, key)}")
-        plumbing.require(p.device == "cpu" or p.device.startswith("cuda"), name,
-                         f"device must be cpu or cuda[:N], got {p.device!r}")
+        problem = device_problem(p.device)
+        plumbing.require(problem is None, name, problem or "")
 
     def _setup_training(self, p) -> None:
         self.preset = load_preset(p.preset)
@@ -207,7 +217,7 @@ class AgentNode(Node):
         try:
             bits = ifc.read_state(msg, spec.rows, spec.cols, spec.bits_per_cell)
         except ifc.StateError as exc:
-            self.get_logger().error(f"{self.state_topic} {exc}; ignored", throttle_duration_sec=5.0)
+            plumbing.throttled(self, self._bad_states, exc.kind, f"{self.state_topic} {exc}; ignored", error=True)
             return
         # The state's age counts from when it was published, not from when this callback ran.
         self._take_state(bits, info.get("source_timestamp") if isinstance(info, dict) else None)
@@ -218,6 +228,11 @@ class AgentNode(Node):
         self._take_state(np.array(bits, dtype=np.uint8), sent_ns)   # its own copy: it outlives the call
 
     def _take_state(self, bits: np.ndarray, sent_ns: int | None) -> None:
+        problem = state_problem(self.spec, bits)
+        if problem is not None:
+            kind, text = problem
+            plumbing.throttled(self, self._bad_states, kind, f"{self.state_topic}: {text}; ignored", error=True)
+            return
         now = time.monotonic()
         age = max(0.0, time.time() - sent_ns * 1e-9) if sent_ns else 0.0
         self._state, self._state_time = bits, now - age
@@ -225,8 +240,22 @@ class AgentNode(Node):
         # (camera frame to motor command), and the decision itself takes well under a millisecond.
         self._maybe_act()
 
+    def _on_bridge_status(self, msg) -> None:
+        self._bridge_status = msg.data
+
     def _on_tick(self) -> None:
         now = time.monotonic()
+        if self._bridge_status == ifc.FIREBIRD_ESTOP and not self._estop_held:
+            # Latched here too: the stop's release must not let the robot go by itself.
+            self._estop_held = True
+            self.paused = True
+            self.tracker.abandon_move()   # the bridge dropped the move under way; it will not report it
+            self.gate.abandon(now)
+            self.get_logger().warning("emergency stop engaged on firebird/status: paused; after its release the "
+                                      f"robot stays still until {ifc.AGENT_PAUSE.name} is set false")
+        elif self._bridge_status != ifc.FIREBIRD_ESTOP and self._estop_held:
+            self._estop_held = False
+            self.get_logger().info(f"emergency stop released; still paused until {ifc.AGENT_PAUSE.name} is set false")
         if self.gate.check_timeout(now):
             self.tracker.abandon_move()
             self.get_logger().warning(f"no /move_done within {self.p.move_timeout} s of the last action; "
@@ -237,11 +266,33 @@ class AgentNode(Node):
             self.online.update_some(UPDATES_PER_TICK)
 
     def _on_pause(self, request, response):
-        """Hold the robot between moves (true) or go on (false): a move under way is finished."""
+        """Hold the robot between moves (true) or go on (false): a move under way is finished.
+
+        Going on is refused while the bridge's emergency stop is engaged: release it first.
+        """
+        if not request.data and self._bridge_status == ifc.FIREBIRD_ESTOP:
+            response.success = False
+            response.message = (f"still paused: the emergency stop is engaged; release it first "
+                                f"({ifc.ESTOP.name} false), then resume")
+            self.get_logger().warning(response.message)
+            return response
         self.paused = bool(request.data)
         response.success = True
         response.message = "paused: no new action until released" if self.paused else "running"
         self.get_logger().info(f"agent {response.message}")
+        return response
+
+    def _on_abort(self, request, response):
+        """A fault cut the episode off (bringup's call, without a sim): report it aborted, and pause."""
+        self.paused = True
+        self.tracker.abandon_move()
+        self.gate.abandon(time.monotonic())
+        summary = self.tracker.abort()
+        if summary is not None:
+            self._episode_over(summary)
+        response.success = True
+        response.message = (f"episode {summary.index} aborted; paused" if summary is not None
+                            else "no episode under way; paused")
         return response
 
     def _on_set_learning(self, request, response):
@@ -255,7 +306,9 @@ class AgentNode(Node):
     def _maybe_act(self) -> None:
         now = time.monotonic()
         # Paused: pictures are left unread, so the first one after the release is scored and acted on.
-        if self.paused or self._state is None or not self.gate.may_act(self._state_time, now):
+        # An engaged stop holds at once, before the tick has turned it into a pause.
+        if (self.paused or self._bridge_status == ifc.FIREBIRD_ESTOP or self._state is None
+                or not self.gate.may_act(self._state_time, now)):
             return
         if self.follower is not None and not self.follower.ready:
             return   # no weights yet: the learner's come on learner/weights
@@ -316,7 +369,7 @@ class AgentNode(Node):
     def _report(self) -> diagnostics.Status:
         latencies, self._latencies = self._latencies, []
         values = {"mode": self.p.mode, "episode": self.tracker.episode, "steps": self.tracker.steps,
-                  "actions": self.actions, "paused": self.paused,
+                  "actions": self.actions, "paused": self.paused, "bridge": self._bridge_status,
                   "state to action ms": round(1000 * latencies[-1], 3) if latencies else None,
                   "state to action max ms": round(1000 * max(latencies), 3) if latencies else None}
         learner = self.online or self.follower
@@ -327,6 +380,8 @@ class AgentNode(Node):
         level, message = diagnostics.OK, f"episode {self.tracker.episode}, {self.actions} actions"
         if self.follower is not None and not self.follower.ready:
             level, message = diagnostics.WARN, "waiting for the fleet learner's weights"
+        elif self._estop_held:
+            level, message = diagnostics.WARN, "paused: the emergency stop is engaged"
         elif self.paused:
             level, message = diagnostics.WARN, "paused"
         return diagnostics.status(self.get_name(), level, message, values)

@@ -108,8 +108,11 @@ def run(args) -> dict:
 
     from .policy import load_policy
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise EvaluateError(f"--device {args.device} asked for but CUDA is not available here")
+    from .devices import device_problem
+
+    problem = device_problem(args.device)
+    if problem:
+        raise EvaluateError(f"--{problem}")
     torch.set_num_threads(1)   # as the trainer: batches of 1000 states need no more, and the cores are shared
     policy = load_policy(args.policy, args.device)
     meta = policy.metadata

@@ -33,6 +33,7 @@ from gridnav_core import node as plumbing
 from gridnav_core.gridworld import GridSpec
 
 from . import checkpoint, weights as wmsg
+from .devices import device_problem
 from .fleet import FleetLearner
 from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
@@ -135,8 +136,8 @@ class LearnerNode(Node):
             plumbing.require(math.isfinite(value) and value > 0, name,
                              f"{key} must be a positive number of seconds, got {value}")
         plumbing.require(bool(p.run_dir), name, "run_dir must name a folder for policy.pt and its checkpoints")
-        plumbing.require(p.device == "cpu" or p.device.startswith("cuda"), name,
-                         f"device must be cpu or cuda[:N], got {p.device!r}")
+        problem = device_problem(p.device)
+        plumbing.require(problem is None, name, problem or "")
 
     def _setup(self, p, robots) -> FleetLearner:
         self.preset = load_preset(p.preset)

@@ -28,6 +28,7 @@ import torch
 
 from gridnav_core import transitions
 from gridnav_core.gridworld import Cell, GridSpec
+from gridnav_core.interfaces import ABORTED
 
 from .learner import DQNLearner, linear_schedule
 from .networks import Featurizer, WholeState
@@ -38,6 +39,27 @@ def parse_state(spec: GridSpec, bits: np.ndarray) -> tuple[Cell | None, frozense
     """Agent cell (None unless exactly one agent bit) and obstacle cells of a 240-bit state."""
     agent, obstacles = spec.decode(bits)
     return agent, frozenset(obstacles)
+
+
+def state_problem(spec: GridSpec, bits: np.ndarray) -> tuple[str, str] | None:
+    """What makes a well-formed state no picture of this arena: ``(kind, sentence)``, or None.
+
+    Perception publishes nothing when it does not find the robot, so a state without exactly
+    one robot, or with the goal line or obstacles where they cannot be, is a bad message.
+    """
+    cells = np.asarray(bits).reshape(spec.n_cells, spec.bits_per_cell)
+    robots = int(cells[:, spec.agent_bit].sum())
+    if robots == 0:
+        return "no robot", "a state with no robot cell (no agent bit set)"
+    if robots > 1:
+        return "several robots", f"a state with {robots} robot cells (agent bits set); one is expected"
+    goal = spec.encode(None, (), np.uint8).reshape(spec.n_cells, spec.bits_per_cell)[:, spec.goal_bit].astype(bool)
+    if not np.array_equal(cells[:, spec.goal_bit].astype(bool), goal):
+        return "goal line", f"a state whose goal bits are not the goal line (row {spec.goal_row}) of this arena"
+    on_goal = np.flatnonzero(cells[:, spec.obstacle_bit].astype(bool) & goal)
+    if on_goal.size:
+        return "obstacle on goal", f"a state with an obstacle on the goal line at {spec.cell(int(on_goal[0]))}"
+    return None
 
 
 @dataclass
@@ -95,6 +117,12 @@ class StepGate:
     def sent(self, now: float) -> None:
         self.pending_since = now
         self._count_at_send = self.moves_done if self.moves_done is not None else -1
+
+    def abandon(self, now: float) -> None:
+        """The move under way will never be reported (the bridge dropped it): stop waiting for it."""
+        if self.pending_since is not None:
+            self.pending_since = None
+            self.move_done_at = now
 
     def check_timeout(self, now: float) -> bool:
         """Give up on a move the robot never reported (a dropped port, say); True if so."""
@@ -200,6 +228,16 @@ class EpisodeTracker:
     def abandon_move(self) -> None:
         """The robot never reported the last move: forget it rather than learn from a guess."""
         self._prev = None
+
+    def abort(self) -> EpisodeSummary | None:
+        """A fault cut the episode under way off: its summary, outcome ``aborted`` (None if none was)."""
+        if not self.in_episode:
+            return None
+        self._prev = None
+        self.episode += 1
+        self.in_episode = False
+        self._ended_on = None   # the next picture starts the next episode
+        return EpisodeSummary(self.episode, ABORTED, self.steps, self.ret)
 
     def _finish(self, outcome: str, obs: np.ndarray) -> EpisodeSummary:
         self.episode += 1

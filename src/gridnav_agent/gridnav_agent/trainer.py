@@ -26,6 +26,7 @@ from gridnav_core.gridworld import GridSpec
 from gridnav_sim.vector import VectorGridWorld
 
 from . import checkpoint
+from .devices import device_problem
 from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate
 from .learner import DQNLearner, LearnerSettings, linear_schedule
 from .networks import WholeState, build_featurizer, build_network, describe
@@ -67,10 +68,9 @@ class RunSettings:
         """ValueError naming the first setting that cannot work."""
         if self.episodes < 1:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
-        if not (self.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", self.device)):
-            raise ValueError(f"device must be cpu, cuda or cuda:N, got {self.device!r}")
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ValueError(f"device {self.device!r} asked for but CUDA is not available here")
+        problem = device_problem(self.device)
+        if problem:
+            raise ValueError(problem)
         if self.threads < 1:
             raise ValueError(f"threads must be at least 1, got {self.threads}")
         if self.test_episodes < 1:

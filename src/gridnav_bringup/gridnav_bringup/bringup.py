@@ -19,7 +19,10 @@ stopped last.
 The children are :class:`gridnav_bringup.supervise.Process` es: Ctrl-C
 (SIGINT) or SIGTERM is forwarded to them, they are awaited with a deadline and
 killed if they hang, and they cannot outlive bringup. If a child exits by itself, bringup
-says which and how, stops the rest and exits 1. ``--episodes N`` stops the
+says which and how, stops the rest and exits 1. The bridge beats a heartbeat to bringup; when
+it stops (a frozen or hung bridge), bringup sends the robot's stop byte itself, reports the
+episode under way as ``aborted``, kills the bridge, stops the rest and exits 1. In a terminal,
+Space engages the bridge's latched emergency stop (docs/bringup.md, "Stopping the robot"). ``--episodes N`` stops the
 graph after N episodes on /sim/episode (/agent/episode without the sim), printing each. Exit status: 0 after a
 clean stop, 1 after a failure, 2 for a configuration problem (no policy,
 an unknown executable, a bad file).
@@ -43,7 +46,7 @@ import yaml
 from gridnav_core import config, interfaces as ifc
 from gridnav_core.node import new_context, watch_lifeline
 
-from . import supervise
+from . import safety, supervise
 
 BRINGUP_FILE = "bringup.yaml"
 SIM = "sim"
@@ -56,7 +59,7 @@ PORT_LINE = re.compile(r"serial port: (\S+)")
 RECORDING_LINE = re.compile(r"\brecording (/\S+) \(|Subscribed to topic '(/[^']+)'")
 PLACEHOLDERS = ("{policy}", "{serial_port}", "{camera}", "{record_dir}")
 ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes", "enabled", "time_scaled",
-              "defaults_file", "ros_args", "pause_service", "record_first"}
+              "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat"}
 FOXGLOVE_DEFAULT = object()   # --foxglove without a port: the viz node's own
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
@@ -187,7 +190,13 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
     settings = {"mode": mode, "time_scale": scale,
                 "startup_timeout": float(data.get("startup_timeout", 30.0)),
                 "shutdown_timeout": float(data.get("shutdown_timeout", 10.0)),
+                "heartbeat_period": float(data.get("heartbeat_period", 0.05)),
+                "heartbeat_timeout": float(data.get("heartbeat_timeout", 0.3)),
                 "domain_id": args.domain_id if args.domain_id is not None else data.get("domain_id")}
+    beat, timeout = settings["heartbeat_period"], settings["heartbeat_timeout"]
+    if not (0 < beat < timeout):
+        raise BringupError(f"{path}: heartbeat_period ({beat:g} s) must be positive and shorter than "
+                           f"heartbeat_timeout ({timeout:g} s)")
     chosen = [e for e in entries if e.get("enabled", True) and mode in e.get("modes", (mode,))]
     values = {"{camera}": camera, "{record_dir}": None, "{serial_port}": getattr(args, "port", None)}
     if camera is not None:
@@ -332,7 +341,7 @@ class Child:
     """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
     def __init__(self, spec: dict, params_file: Path | None, env: dict, out, lock: threading.Lock, width: int,
-                 params: dict | None = None, namespace: str = ""):
+                 params: dict | None = None, namespace: str = "", heartbeat_period: float | None = None):
         self.name = spec["name"]
         self.params = dict(params or {})
         self.port: str | None = None
@@ -341,8 +350,10 @@ class Child:
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
         ros_args = ["--ros-args", "--params-file", str(params_file), *ns] if params_file is not None else []
-        self.process = supervise.Process(spec["argv"] + ros_args, name=self.name, env=env, on_line=self._line)
+        self.process = supervise.Process(spec["argv"] + ros_args, name=self.name, env=env, on_line=self._line,
+                                         heartbeat_period=heartbeat_period)
         self.proc = self.process.proc
+        self.heartbeat: supervise.HeartbeatWatch | None = None
 
     def _line(self, line: str) -> None:
         if self.port is None:
@@ -373,6 +384,8 @@ class Child:
         self.process.interrupt()
 
     def finish_output(self) -> None:
+        if self.heartbeat is not None:
+            self.heartbeat.close()
         self.process.finish_output()
 
 
@@ -388,6 +401,11 @@ class Bringup:
         self.episode_topic = ifc.SIM_EPISODE
         self._signals = 0
         self._ros = None   # (context, node, executor): bringup's own node, which hears the episodes
+        self._stall: tuple | None = None   # (child, gap, port, error): set by a heartbeat watch's thread
+        self._stall_handled = False
+        self.stop_key: safety.StopKey | None = None
+        self._key_pressed = None   # a guard condition of bringup's node: the stop key was pressed
+        self._estop_client = None
 
     def say(self, text: str) -> None:
         with self.lock:
@@ -405,6 +423,9 @@ class Bringup:
             return 2
         signal.signal(signal.SIGINT, self._on_signal)
         signal.signal(signal.SIGTERM, self._on_signal)
+        # Ctrl-Z would stop bringup with the graph running and nobody watching the bridge.
+        signal.signal(signal.SIGTSTP, lambda *_: self.say("Ctrl-Z ignored: a stopped bringup could not watch the "
+                                                           "robot (Ctrl-C stops the graph)"))
         # Started by another supervisor (transfer, a test): stop cleanly when it is gone.
         watch_lifeline(on_lost=lambda: self._on_signal(signal.SIGTERM, None))
         env = supervise.ros_env(settings["domain_id"])
@@ -421,10 +442,13 @@ class Bringup:
         with tempfile.TemporaryDirectory(prefix="gridnav-bringup-") as tmp:
             try:
                 self._open_node(env)   # before the children: it hears their first episodes too
+                self._open_stop_key(nodes)
                 self._start(nodes, settings, Path(tmp), env, width)
                 if self.stop_reason is None:
                     self._watch()
             finally:
+                if self.stop_key is not None:
+                    self.stop_key.close()   # the terminal's own mode back, on every way out
                 self._shutdown(settings["shutdown_timeout"])
                 self._close_node()
         self._summary()
@@ -453,8 +477,13 @@ class Bringup:
                 params_file = (supervise.write_params_file(tmp / f"{spec['name']}.yaml", params)
                                if spec.get("ros_args", True) else None)
             child = Child(dict(spec), params_file, env, self.out, self.lock, width, params,
-                          getattr(self.args, "namespace", ""))
+                          getattr(self.args, "namespace", ""),
+                          settings["heartbeat_period"] if spec.get("heartbeat") else None)
             self.children.append(child)
+            if spec.get("heartbeat"):
+                child.heartbeat = supervise.HeartbeatWatch(
+                    child.process, settings["heartbeat_timeout"],
+                    lambda gap, child=child: self._on_stall(child, gap))
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             program = " ".join([Path(spec["argv"][0]).name, *spec["argv"][1:]]) if "sections" in spec \
                 else Path(spec["argv"][0]).name   # a container: which nodes it holds
@@ -570,6 +599,7 @@ class Bringup:
         node = rclpy.create_node("bringup", context=context, namespace=getattr(self.args, "namespace", "") or None)
         topic = self.episode_topic
         self._episodes_sub = node.create_subscription(topic.msg_type, topic.name, self._on_episode, topic.sub_qos())
+        self._key_pressed = node.create_guard_condition(self._on_stop_key)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         self._ros = (context, node, executor)
@@ -586,13 +616,17 @@ class Bringup:
         rclpy.try_shutdown(context=context)
 
     def _watch(self) -> None:
-        """Until Ctrl-C, a child's exit, or the episodes asked for."""
+        """Until Ctrl-C, a child's exit or stall, or the episodes asked for."""
         executor = self._ros[2]
         while self.stop_reason is None:
+            if self._stall is not None:
+                self._handle_stall()
+                break
             for child in self.children:
                 if not child.alive():
                     if child.name == BRIDGE:
                         self._stop_robot(child)   # the bridge can no longer send its parting stop
+                    self._abort_episode()
                     self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
                                "stopping the others")
                     break
@@ -607,18 +641,106 @@ class Bringup:
         The stock firmware has no watchdog: a bridge killed mid-move leaves the last motion byte
         in force. bringup knows the port and the byte map, so it sends the stop itself.
         """
-        from gridnav_firebird.link import SerialLink, SerialLinkError
-        from gridnav_firebird.protocol import BRIDGE_FILE, ByteMap, ProtocolError
+        port, error = safety.send_stop(bridge.params)
+        if error is not None:
+            self.say(f"{BRIDGE} is gone and the stop could not be sent: {error}")
+        else:
+            self.say(f"{BRIDGE} is gone: sent the stop byte to {port} in its place")
 
-        params = {**config.ros_parameters(BRIDGE_FILE, BRIDGE), **bridge.params}
-        try:
-            link = SerialLink(str(params["port"]), int(params["baud"]))
-            with link:
-                link.write(ByteMap.from_parameters(params).stop)
-        except (SerialLinkError, ProtocolError, KeyError, ValueError) as exc:
-            self.say(f"{BRIDGE} is gone and the stop could not be sent: {exc}")
+    # ------------------------------------------------------------- stalls
+    def _on_stall(self, child: Child, gap: float) -> None:
+        """A heartbeat watch's thread: the child stopped beating. The stop byte goes out from here,
+        at once; the main loop does the rest (_handle_stall)."""
+        port, error = safety.send_stop(child.params) if child.name == BRIDGE else (None, None)
+        self._stall = (child, gap, port, error)
+
+    def _handle_stall(self) -> None:
+        """A frozen or hung child: report the episode aborted, kill it, and stop the graph (exit 1)."""
+        if self._stall is None or self._stall_handled:
             return
-        self.say(f"{BRIDGE} is gone: sent the stop byte to {params['port']} in its place")
+        self._stall_handled = True
+        child, gap, port, error = self._stall
+        text = f"{child.name} stopped answering (no heartbeat for {gap:.2f} s: frozen or hung)"
+        if child.name == BRIDGE:
+            text += (f"; sent the stop byte to {port} in its place" if error is None
+                     else f"; the stop byte could not be sent in its place: {error}")
+        child.process.kill()
+        self._abort_episode()
+        self._fail(f"{text}; killed it, stopping the graph")
+
+    def _abort_episode(self) -> None:
+        """Have the referee (the sim, else the agent) report the episode under way as aborted, and hear it."""
+        from std_srvs.srv import Trigger
+
+        if self._ros is None:
+            return
+        service = ifc.ABORT_EPISODE if self.episode_topic is ifc.SIM_EPISODE else ifc.AGENT_ABORT
+        referee = SIM if service is ifc.ABORT_EPISODE else "agent"
+        holder = next((c for c in self.children if c.name == referee or
+                       referee in c.process.argv[1:]), None)   # a container (--compose) holds them by name
+        if holder is None or not holder.alive():
+            return
+        _, node, executor = self._ros
+        name = service.absolute(getattr(self.args, "namespace", ""))
+        client = node.create_client(service.srv_type, name)
+        deadline = time.monotonic() + 3.0
+        try:
+            while not client.service_is_ready() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            if not client.service_is_ready():
+                self.say(f"{referee} offered no {name}: the episode under way is not reported as aborted")
+                return
+            before = len(self.episodes)
+            future = client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(future, timeout_sec=max(deadline - time.monotonic(), 0.5))
+            result = future.result() if future.done() else None
+            if result is None:
+                self.say(f"{referee} did not answer {name}: the episode under way is not reported as aborted")
+                return
+            if result.message.startswith("{"):   # a record: wait until it is heard on the episode topic
+                while len(self.episodes) == before and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+        finally:
+            node.destroy_client(client)
+
+    # ------------------------------------------------------------ stop key
+    def _open_stop_key(self, nodes) -> None:
+        """Space in this terminal engages the bridge's latched emergency stop (the agent's pause without a bridge)."""
+        self.stop_key = safety.StopKey(self._key_pressed.trigger)
+        if not self.stop_key.active:
+            return
+        ns = getattr(self.args, "namespace", "")
+        if any(n["name"] == BRIDGE for n in nodes):
+            self.say(f"press {safety.STOP_KEY_NAME} to stop the robot (the emergency stop, latched); release it with "
+                     f"`ros2 service call {ifc.ESTOP.absolute(ns)} std_srvs/srv/SetBool \"{{data: false}}\"`, then "
+                     f"resume with `ros2 service call {ifc.AGENT_PAUSE.absolute(ns)} std_srvs/srv/SetBool "
+                     f"\"{{data: false}}\"`")
+        else:
+            self.say(f"press {safety.STOP_KEY_NAME} to pause the agent; resume with `ros2 service call "
+                     f"{ifc.AGENT_PAUSE.absolute(ns)} std_srvs/srv/SetBool \"{{data: false}}\"`")
+
+    def _on_stop_key(self) -> None:
+        """bringup's executor, woken by the stop key: ask for the stop now (the reply is only logged)."""
+        from std_srvs.srv import SetBool
+
+        _, node, _ = self._ros
+        ns = getattr(self.args, "namespace", "")
+        bridge = any(c.name == BRIDGE for c in self.children)
+        service = ifc.ESTOP if bridge else ifc.AGENT_PAUSE
+        if self._estop_client is None:
+            self._estop_client = node.create_client(service.srv_type, service.absolute(ns))
+        client = self._estop_client
+        if not client.service_is_ready():
+            self.say(f"{safety.STOP_KEY_NAME}: {client.srv_name} is not there" +
+                     ("; sending the stop byte directly" if bridge else ""))
+            if bridge:
+                self._stop_robot(next(c for c in self.children if c.name == BRIDGE))
+            return
+        future = client.call_async(SetBool.Request(data=True))
+        self.say(f"{safety.STOP_KEY_NAME}: " + ("emergency stop asked of the bridge" if bridge
+                                                 else "pause asked of the agent"))
+        future.add_done_callback(lambda f: self.say(f"{client.srv_name}: {f.result().message}")
+                                 if f.result() is not None else None)
 
     def _on_episode(self, msg) -> None:
         try:
@@ -654,6 +776,8 @@ class Bringup:
 
     # ------------------------------------------------------------- shutdown
     def _shutdown(self, timeout: float) -> None:
+        if self._stall is not None:
+            self._handle_stall()   # a stall while the graph was still starting
         if self.stop_reason:
             self.say(f"stopping ({self.stop_reason})")
         # Everything but the sim first: the bridge's parting stop byte needs the sim's serial line.
@@ -684,6 +808,11 @@ class Bringup:
                                                                  {"success", "collision", "timeout"})
             parts = ", ".join(f"{outcomes.count(o)} {o}" for o in kinds)
             self.say(f"{len(outcomes)} episodes: {parts}")
+        for child in self.children:
+            beat = child.heartbeat
+            if beat is not None and beat.beats:
+                self.say(f"{child.name}'s heartbeat: {beat.beats} beats, longest gap {beat.longest_gap:.3f} s "
+                         f"(timeout {beat.timeout:g} s)")
         statuses = ", ".join(f"{c.name} {c.proc.returncode}" for c in self.children)
         if statuses:
             self.say(f"exit statuses: {statuses}")

@@ -15,6 +15,10 @@ Used by ``bringup`` (the graph), the quickstart (``make run``), ``transfer``
   *lifeline* pipe whose write end only the supervisor holds, so when the
   supervisor dies, even by SIGKILL, the child reads end-of-file and shuts down
   as on Ctrl-C (``gridnav_core.node`` watches it for every node).
+- A child started with ``heartbeat_period`` writes a byte to a *heartbeat* pipe that often
+  from its executor (``gridnav_core.node``); :class:`HeartbeatWatch` notices when the beats
+  stop: a frozen (SIGSTOP) or hung process, which the lifeline and an exit status cannot show.
+- A child reads no terminal: its stdin is ``/dev/null`` unless the caller hands one over.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from typing import Callable, Iterable, Mapping
 
 import yaml
 
-from gridnav_core.node import LIFELINE_ENV
+from gridnav_core.node import HEARTBEAT_ENV, LIFELINE_ENV
 
 BIN = Path(sys.executable).parent
 TEST_DOMAINS = range(1, 91)
@@ -153,7 +157,8 @@ class Process:
 
     def __init__(self, argv: list[str], *, name: str | None = None, env: Mapping[str, str] | None = None,
                  cwd: str | os.PathLike | None = None, log_path: str | os.PathLike | None = None,
-                 on_line: Callable[[str], None] | None = None, tie_to_supervisor: bool = True):
+                 on_line: Callable[[str], None] | None = None, tie_to_supervisor: bool = True,
+                 heartbeat_period: float | None = None, stdin=subprocess.DEVNULL):
         self.argv = [str(a) for a in argv]
         self.name = name or Path(self.argv[0]).name
         env = dict(os.environ if env is None else env)
@@ -162,15 +167,28 @@ class Process:
             line = lifeline()
             env[LIFELINE_ENV] = str(line.read_fd)
             pass_fds = (line.read_fd,)
+        #: The read end of the child's heartbeat pipe (None without one): see HeartbeatWatch.
+        self.heartbeat_fd: int | None = None
+        beat_write = None
+        if heartbeat_period is not None:
+            self.heartbeat_fd, beat_write = os.pipe()
+            os.set_inheritable(beat_write, True)
+            env[HEARTBEAT_ENV] = f"{beat_write}:{float(heartbeat_period):g}"
+            pass_fds += (beat_write,)
         self.log_path = Path(log_path) if log_path else None
         self._log = open(self.log_path, "wb") if self.log_path else None
         stdout = self._log if self._log else (subprocess.PIPE if on_line else None)
         self.killed = False
         self.interrupted = False
-        self.proc = subprocess.Popen(self.argv, stdout=stdout, stderr=subprocess.STDOUT if stdout else None,
-                                     env=env, cwd=cwd, start_new_session=True, pass_fds=pass_fds,
-                                     text=bool(on_line and not self._log), errors="replace" if on_line else None,
-                                     bufsize=1 if on_line and not self._log else -1)
+        try:
+            self.proc = subprocess.Popen(self.argv, stdin=stdin, stdout=stdout,
+                                         stderr=subprocess.STDOUT if stdout else None,
+                                         env=env, cwd=cwd, start_new_session=True, pass_fds=pass_fds,
+                                         text=bool(on_line and not self._log), errors="replace" if on_line else None,
+                                         bufsize=1 if on_line and not self._log else -1)
+        finally:
+            if beat_write is not None:
+                os.close(beat_write)   # the child's alone: its exit is end-of-file here
         self._thread = None
         if on_line and not self._log:
             self._thread = threading.Thread(target=self._copy, args=(on_line,), daemon=True)
@@ -238,11 +256,81 @@ class Process:
         if self._log is not None:
             self._log.close()
             self._log = None
+        if self.heartbeat_fd is not None:
+            try:
+                os.close(self.heartbeat_fd)
+            except OSError:
+                pass
+            self.heartbeat_fd = None
         if self in _running:
             _running.remove(self)
 
 
 _running: list[Process] = []
+
+
+class HeartbeatWatch:
+    """Watches a child's heartbeat on a thread of its own; ``on_stall(gap)`` once if it stops.
+
+    Armed by the first beat (a node beats once it spins; before that it cannot act). A stall is
+    ``timeout`` seconds without a beat while the child is alive: a frozen (SIGSTOP) or hung
+    process. End-of-file (the child exited) ends the watch quietly: an exit is seen elsewhere.
+    ``longest_gap`` is the longest wait between two beats so far (how close healthy runs come).
+    """
+
+    def __init__(self, process: Process, timeout: float, on_stall: Callable[[float], None],
+                 clock: Callable[[], float] = time.monotonic):
+        if process.heartbeat_fd is None:
+            raise ValueError(f"{process.name} was started without a heartbeat")
+        if not timeout > 0:
+            raise ValueError(f"heartbeat timeout must be positive, got {timeout}")
+        self.process, self.timeout, self.on_stall, self.clock = process, float(timeout), on_stall, clock
+        self.beats = 0
+        self.longest_gap = 0.0
+        self.stalled: float | None = None   # the gap that tripped the watch
+        self._last: float | None = None
+        self._wake_r, self._wake_w = os.pipe()   # close() wakes the thread: it never waits on a closed fd
+        self._thread = threading.Thread(target=self._watch, name=f"heartbeat-{process.name}", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        import select
+
+        fd = self.process.heartbeat_fd
+        try:
+            while True:
+                wait = 0.5 if self._last is None else max(self._last + self.timeout - self.clock(), 0.0)
+                ready, _, _ = select.select([fd, self._wake_r], [], [], wait)
+                now = self.clock()
+                if self._wake_r in ready:
+                    return
+                if ready:
+                    data = os.read(fd, 4096)
+                    if not data:
+                        return   # the child exited: that is seen elsewhere
+                    if self._last is not None:
+                        self.longest_gap = max(self.longest_gap, now - self._last)
+                    self._last = now
+                    self.beats += len(data)
+                elif self._last is not None and now - self._last >= self.timeout and self.process.alive():
+                    self.stalled = now - self._last
+                    self.on_stall(self.stalled)
+                    return
+        except OSError:
+            return
+        finally:
+            os.close(self._wake_r)
+
+    def close(self) -> None:
+        """Stop watching (before the process's finish_output closes the pipe)."""
+        if self._wake_w is not None:
+            try:
+                os.write(self._wake_w, b"x")
+            except OSError:
+                pass
+            self._thread.join(2.0)
+            os.close(self._wake_w)
+            self._wake_w = None
 
 
 def running() -> list[Process]:
@@ -284,7 +372,7 @@ def run_to_end(argv: list[str], *, name: str | None = None, env: Mapping[str, st
     was stopped by a signal to this process (it may have exited 0, having saved its work: the
     caller must still not go on as if it had finished).
     """
-    proc = Process(argv, name=name, env=env, cwd=cwd)
+    proc = Process(argv, name=name, env=env, cwd=cwd, stdin=None)   # in the foreground: it keeps the terminal
     asked_at: list[float] = []
 
     def forward(signum, frame):

@@ -135,8 +135,8 @@ ACTION = Topic("action", "std_msgs/msg/UInt8", COMMANDS, "agent", "firebird_brid
                "the heading to move to: 0..7 = N, NE, E, SE, S, SW, W, NW")
 MOVE_DONE = Topic("move_done", "std_msgs/msg/UInt32", latched(), "firebird_bridge (sim in direct mode)", "agent",
                   "moves finished so far; 0 at start-up")
-FIREBIRD_STATUS = Topic("firebird/status", "std_msgs/msg/String", latched(), "firebird_bridge", "people",
-                        "idle, moving, disconnected or estop")
+FIREBIRD_STATUS = Topic("firebird/status", "std_msgs/msg/String", latched(), "firebird_bridge", "agent, people",
+                        "idle, moving, disconnected or estop (latched: stays estop until released)")
 AGENT_EPISODE = Topic("agent/episode", "std_msgs/msg/String", EVENTS, "agent", "people, tools",
                       "one JSON object per episode the agent saw end")
 TRAINER_PROGRESS = Topic("trainer/progress", "std_msgs/msg/String", EVENTS, "trainer", "people, tools",
@@ -172,6 +172,10 @@ WEIGHTS = Topic("learner/weights", "std_msgs/msg/UInt8MultiArray", latched(), "f
 LEARNER_STATUS = Topic("learner/status", "std_msgs/msg/String", latched(), "fleet learner", "fleet, people, tests",
                        "one JSON object: weights version, updates, and per robot transitions and episodes")
 
+ABORT_EPISODE = Service("sim/abort", "std_srvs/srv/Trigger", "sim", "end the episode under way as aborted (a "
+                        "fault, never scored) on sim/episode; the next starts on reset")
+AGENT_ABORT = Service("agent/abort", "std_srvs/srv/Trigger", "agent", "without a sim: end the episode under way as "
+                      "aborted on agent/episode, and pause")
 RESET = Service("reset", "std_srvs/srv/Trigger", "sim", "start the next episode now; the reply's message is its "
                 "layout as JSON")
 SET_LEARNING = Service("agent/set_learning", "std_srvs/srv/SetBool", "agent (train and follow modes)",
@@ -187,7 +191,21 @@ LEARNER_SET_LEARNING = Service("learner/set_learning", "std_srvs/srv/SetBool", "
 TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STATUS, AGENT_EPISODE, TRAINER_PROGRESS,
           SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE, CAMERA_INFO, Q_VALUES, DEBUG_IMAGE, DIAGNOSTICS,
           OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS, LEARNER_STATUS)
-SERVICES = (RESET, SET_LEARNING, AGENT_PAUSE, ESTOP, LEARNER_SET_LEARNING)
+SERVICES = (RESET, ABORT_EPISODE, SET_LEARNING, AGENT_PAUSE, AGENT_ABORT, ESTOP, LEARNER_SET_LEARNING)
+
+
+# ------------------------------------------------------------------ the bridge's status values
+#: What ``firebird/status`` says, defined once: the bridge publishes them, the agent, the live
+#: view and the tools read them.
+FIREBIRD_IDLE = "idle"                  # connected, no move under way
+FIREBIRD_MOVING = "moving"              # a move is being played
+FIREBIRD_DISCONNECTED = "disconnected"  # the serial port is missing or lost
+FIREBIRD_ESTOP = "estop"                # the emergency stop is engaged (latched until released)
+FIREBIRD_STATES = (FIREBIRD_IDLE, FIREBIRD_MOVING, FIREBIRD_DISCONNECTED, FIREBIRD_ESTOP)
+
+#: An episode record's ``outcome`` (sim/episode, agent/episode) when a fault cut the episode off
+#: (a frozen or dead bridge): it is reported, never scored.
+ABORTED = "aborted"
 
 
 # ------------------------------------------------------------------ the /grid_state layout
@@ -214,7 +232,15 @@ def state_message(state: np.ndarray, rows: int, cols: int, bits: int):
 
 
 class StateError(ValueError):
-    """A ``/grid_state`` message that does not carry a state of the expected arena."""
+    """A ``/grid_state`` message that does not carry a state of the expected arena.
+
+    ``kind`` names what is wrong (``layout``, ``size``, ``values``), so a node can log each kind
+    of bad state on its own throttle.
+    """
+
+    def __init__(self, message: str, kind: str = "state"):
+        super().__init__(message)
+        self.kind = kind
 
 
 def read_state(msg, rows: int, cols: int, bits: int) -> np.ndarray:
@@ -222,12 +248,21 @@ def read_state(msg, rows: int, cols: int, bits: int) -> np.ndarray:
     dims = [(d.label, int(d.size)) for d in msg.layout.dim]
     if dims and dims != list(zip(STATE_DIMS, (rows, cols, bits))):
         shown = " x ".join(f"{label} {size}" for label, size in dims)
-        raise StateError(f"must carry a state of rows {rows} x cols {cols} x bits {bits} (this arena), got {shown}")
+        expected = dict(zip(STATE_DIMS, (rows, cols, bits)))
+        labels = [label for label, _ in dims]
+        if labels != list(STATE_DIMS):
+            kind = "layout labels"
+        else:   # the labels are right: name the first size that is not
+            kind = "layout " + next(label for label, size in dims if size != expected[label])
+        raise StateError(f"must carry a state of rows {rows} x cols {cols} x bits {bits} (this arena), got {shown}",
+                         kind)
     data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
     if data.size != rows * cols * bits:
-        raise StateError(f"must carry {rows * cols * bits} bits of 0/1 (a {rows}x{cols} arena), got {data.size} values")
+        kind = "empty" if data.size == 0 else "too short" if data.size < rows * cols * bits else "too long"
+        raise StateError(f"must carry {rows * cols * bits} bits of 0/1 (a {rows}x{cols} arena), got {data.size} values",
+                         kind)
     if data.max(initial=0) > 1:
-        raise StateError(f"must carry bits of 0/1, got values up to {data.max()}")
+        raise StateError(f"must carry bits of 0/1, got values up to {data.max()}", "values")
     return data
 
 

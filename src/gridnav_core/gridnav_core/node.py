@@ -33,6 +33,9 @@ DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
 #: The file descriptor of a supervisor's lifeline pipe (gridnav_bringup.supervise): end-of-file
 #: on it means the supervisor is gone, and the process shuts down as on Ctrl-C.
 LIFELINE_ENV = "GRIDNAV_LIFELINE_FD"
+#: ``FD:PERIOD`` of a supervisor's heartbeat pipe (gridnav_bringup.supervise): the node writes a
+#: byte to FD every PERIOD seconds from its executor, so a frozen or hung process is noticed.
+HEARTBEAT_ENV = "GRIDNAV_HEARTBEAT"
 
 
 #: Parameters every rclpy node declares itself; a `ros2 param dump` file lists them, and it
@@ -44,15 +47,44 @@ class ParameterError(ValueError):
     """An unknown parameter, a value of the wrong type, or a malformed command line."""
 
 
+#: The Fast DDS profile of a graph that is not opened: shared memory and loopback UDP only.
+LOCALHOST_PROFILE = "fastdds_localhost.xml"
+#: The environment variables Fast DDS reads a profile file from (2.x, and the newer name).
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def graph_opened(environ: Mapping[str, str]) -> bool:
+    """Did the user open the graph to other hosts (static peers, or a range beyond this host)?"""
+    return bool(environ.get("ROS_STATIC_PEERS", "").strip()) or \
+        environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE).strip().upper() != "LOCALHOST"
+
+
 def apply_discovery_default(environ: dict | None = None) -> None:
     """Keep the graph on this host unless the user chose otherwise.
 
     The PyPI Fast DDS has no DDS-Security, so anyone who can reach the graph can publish
     ``/action``; by default only processes of this host can. ``ROS_AUTOMATIC_DISCOVERY_RANGE``
     (SUBNET, SYSTEM_DEFAULT, ...) and ``ROS_STATIC_PEERS`` opt in to a network.
+
+    The LOCALHOST range alone is not enough: the sockets still listen on every interface, and
+    a process elsewhere that names this host in its own ``ROS_STATIC_PEERS`` was heard. So a
+    graph that is not opened also gets config/fastdds_localhost.xml (shared memory and
+    loopback UDP only), unless the user named a Fast DDS profile of their own. An opened graph
+    never inherits that default from the process that started it.
     """
     environ = os.environ if environ is None else environ
     environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
+    try:
+        ours = str(config.config_path(LOCALHOST_PROFILE))
+    except config.ConfigError:
+        return   # an install without the file: the range alone, as before
+    given = [name for name in PROFILE_VARIABLES if environ.get(name)]
+    if graph_opened(environ):
+        for name in given:
+            if environ[name] == ours:
+                del environ[name]   # set for a closed graph by whoever started this process
+    elif not given:
+        environ[PROFILE_VARIABLES[0]] = ours
 
 
 def new_context(domain_id: int | None = None, args: Sequence[str] | None = None, signal_handlers: bool = False):
@@ -321,6 +353,37 @@ def watch_lifeline(on_lost: Callable[[], None] | None = None, grace: Callable[[]
     return True
 
 
+def start_heartbeat(node) -> bool:
+    """Beat on the supervisor's heartbeat pipe (``GRIDNAV_HEARTBEAT``) from ``node``'s executor; True if asked.
+
+    The beat is a steady-clock timer of the executor that runs the node's own callbacks, so it
+    stops when they stop: a frozen process, or an executor stuck in a callback.
+    """
+    from rclpy.clock import Clock, ClockType
+
+    text = os.environ.pop(HEARTBEAT_ENV, "")
+    fd_text, _, period_text = text.partition(":")
+    try:
+        fd, period = int(fd_text), float(period_text)
+        os.fstat(fd)
+    except (ValueError, OSError):
+        return False
+    if not (math.isfinite(period) and period > 0):
+        return False
+    os.set_inheritable(fd, False)   # this process's, not its own children's
+    os.set_blocking(fd, False)
+
+    def beat() -> None:
+        try:
+            os.write(fd, b".")
+        except BlockingIOError:
+            pass   # the watcher is behind and the pipe is full: it has beats enough to read
+        except OSError:
+            timer.cancel()   # the supervisor is gone; the lifeline ends this process
+    timer = node.create_timer(period, beat, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return True
+
+
 def log(node, text: str, error: bool = False) -> None:
     """A log line that still comes out after Ctrl-C, when the context is shut down and the
     logger cannot reach ``/rosout``."""
@@ -380,6 +443,7 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         for make in factories:
             nodes.append(make(context=context))
             executor.add_node(nodes[-1])
+        start_heartbeat(nodes[0])
         workers = [n for n in nodes if getattr(n, "work", None) is not None]
         if not workers:
             while context.ok() and not _STOP_REQUESTED.is_set():

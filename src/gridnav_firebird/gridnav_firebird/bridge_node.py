@@ -1,8 +1,15 @@
 """firebird_bridge: absolute-heading actions in, Firebird V motor bytes out.
 
 Reads ``action`` (heading 0..7) and ``robot_pose``; publishes ``move_done``
-(moves completed) and ``firebird/status`` (idle, moving, disconnected): types
-and QoS in :mod:`gridnav_core.interfaces`, the table in docs/interfaces.md.
+(moves completed) and ``firebird/status`` (idle, moving, disconnected, estop):
+types and QoS in :mod:`gridnav_core.interfaces`, the table in docs/interfaces.md.
+
+The emergency stop (``firebird/estop``) is latched: a stop byte at once, every action
+refused until released, and a release never moves the robot (the agent stays paused
+until a person resumes it). The bridge engages it itself when a drive went the wrong way:
+the poses before and after it, more than 90 degrees from the heading it drove on.
+During a move the motion byte in force is written again every ``resend_period``, so a
+firmware with a command timeout keeps a healthy move going and stops a stalled one.
 
 Callbacks only store. One motion timer plays the plan of the current move
 (:class:`~gridnav_firebird.motion.PlanRun`) byte by byte at its times; a
@@ -50,11 +57,19 @@ DESCRIPTIONS = {
     "pose_timeout": "seconds a /robot_pose stays fresh enough to give the heading",
     "aim": "heading: turn to the action's heading and drive 1 (1.41) cells; cell_centre: turn and drive to the "
            "centre of the action's cell from the measured position (needs /robot_pose)",
+    "resend_period": "seconds between two writes of the motion byte in force during a move, for a firmware with a "
+                     "command timeout (keep it at most half that timeout); 0: each byte once",
+    "heading_check_min_cells": "after a drive that moved the measured position at least this many cells, a "
+                               "displacement more than 90 deg from the heading driven on engages the emergency stop; "
+                               "0: no check",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 AIMS = ("heading", "cell_centre")
+#: Cells between two consecutive poses during one move beyond which the robot was picked up (or
+#: an episode set up anew): such a move's displacement says nothing about its heading.
+POSE_JUMP = 1.0
 
-IDLE, MOVING, DISCONNECTED, ESTOP = "idle", "moving", "disconnected", "estop"
+IDLE, MOVING, DISCONNECTED, ESTOP = ifc.FIREBIRD_IDLE, ifc.FIREBIRD_MOVING, ifc.FIREBIRD_DISCONNECTED, ifc.FIREBIRD_ESTOP
 
 
 class FirebirdBridge(Node):
@@ -72,6 +87,9 @@ class FirebirdBridge(Node):
         for name in ("cmd_timeout", "reconnect_period", "pose_timeout"):
             if not (math.isfinite(getattr(p, name)) and getattr(p, name) > 0):
                 raise ParameterError(f"{NODE_NAME}: {name} must be a positive number of seconds, got {getattr(p, name)}")
+        for name in ("resend_period", "heading_check_min_cells"):
+            if not (math.isfinite(getattr(p, name)) and getattr(p, name) >= 0):
+                raise ParameterError(f"{NODE_NAME}: {name} must be 0 (off) or a positive number, got {getattr(p, name)}")
         if p.aim not in AIMS:
             raise ParameterError(f"{NODE_NAME}: aim must be one of {AIMS}, got {p.aim!r}")
         if p.baud <= 0:
@@ -85,6 +103,11 @@ class FirebirdBridge(Node):
         self._pending: tuple[int, float] | None = None   # (action, arrival), stored by the callback
         self._pose: tuple[float, float, float, float] | None = None   # (theta, x, y, arrival)
         self._run: motion.PlanRun | None = None
+        # The drive check: the pose a move started from and the heading it drives on, and the
+        # positions the camera reported while it was played (stored by the pose callback).
+        self._drive_from: tuple[float, float, float] | None = None
+        self._move_poses: list[tuple[float, float]] = []
+        self.estop_reason = ""
         self._last_activity = time.monotonic()            # last action or last stop sent
         self.moves_done = 0
         self._status = None
@@ -144,26 +167,36 @@ class FirebirdBridge(Node):
     def _on_estop(self, request, response):
         """The emergency stop acts at once, not from a timer: a stop byte now, every action refused until released."""
         if request.data:
-            self.estopped = True
-            self._run = None
-            self._pending = None
-            self._motion_timer.cancel()
-            sent = self.link.is_open and self._write(self.byte_map.stop)
-            self._set_status(ESTOP)
-            response.message = ("emergency stop: stop sent; actions refused until released" if sent else
-                                f"emergency stop engaged; not connected to {self.params.port}, no stop could be sent")
-            self.get_logger().error(response.message)
+            response.message = self._engage_estop("asked on " + ifc.ESTOP.name)
         else:
             self.estopped = False
+            self.estop_reason = ""
             self._set_status(IDLE if self.link.is_open else DISCONNECTED)
-            response.message = "emergency stop released"
+            response.message = "emergency stop released; the robot stays still until the agent is resumed"
             self.get_logger().info(response.message)
         response.success = True
         return response
 
+    def _engage_estop(self, reason: str) -> str:
+        """Stop now and refuse every action until released; the line logged (and answered)."""
+        self.estopped = True
+        self.estop_reason = reason
+        self._run = None
+        self._pending = None
+        self._drive_from = None
+        self._motion_timer.cancel()
+        sent = self.link.is_open and self._write(self.byte_map.stop)
+        self._set_status(ESTOP)
+        message = (f"emergency stop ({reason}): stop sent; actions refused until released" if sent else
+                   f"emergency stop ({reason}) engaged; not connected to {self.params.port}, no stop could be sent")
+        self.get_logger().error(message)
+        return message
+
     def _on_pose(self, msg: Pose2D) -> None:
         if math.isfinite(msg.theta) and math.isfinite(msg.x) and math.isfinite(msg.y):
             self._pose = (msg.theta, msg.x, msg.y, time.monotonic())
+            if self._drive_from is not None:
+                self._move_poses.append((msg.x, msg.y))
 
     # --------------------------------------------------------------- timers
     def _on_motion_timer(self) -> None:
@@ -177,10 +210,15 @@ class FirebirdBridge(Node):
         for byte in self._run.due(now + 0.001):
             if not self._write(byte):
                 return
+        resend_at = self._run.resend_time(self.params.resend_period, self.byte_map.stop)
+        if resend_at is not None and resend_at <= now + 0.001 and not self._write(self._run.resend(now)):
+            return
         if self._run.done:
             self._finish_move(time.monotonic())
         else:
-            self._schedule(self._run.next_time - time.monotonic())
+            resend_at = self._run.resend_time(self.params.resend_period, self.byte_map.stop)
+            wake = self._run.next_time if resend_at is None else min(self._run.next_time, resend_at)
+            self._schedule(wake - time.monotonic())
 
     def _start_move(self, now: float) -> None:
         action, _ = self._pending
@@ -194,6 +232,10 @@ class FirebirdBridge(Node):
         self.tracker.reset(plan.start_heading)
         self.tracker.apply(plan)
         self._run = motion.PlanRun(plan, now)
+        fresh = source != "dead reckoning"
+        self._drive_from = ((self._pose[1], self._pose[2], plan.end_heading)
+                            if fresh and plan.distance > 0 and self.params.heading_check_min_cells > 0 else None)
+        self._move_poses = []
         self._set_status(MOVING)
         self.get_logger().info(
             f"move {self.moves_done + 1}: action {action} from heading {math.degrees(heading):.1f} deg ({source}): "
@@ -205,6 +247,24 @@ class FirebirdBridge(Node):
         self.moves_done += 1
         self.pub_done.publish(UInt32(data=self.moves_done))
         self._set_status(IDLE)
+        self._check_drive()
+
+    def _check_drive(self) -> None:
+        """Did the drive go where the bridge believed it headed? If not, the latched stop, with what to check."""
+        start, poses = self._drive_from, self._move_poses
+        self._drive_from, self._move_poses = None, []
+        if start is None or not poses:
+            return
+        track = [start[:2], *poses]
+        if any(math.dist(a, b) > POSE_JUMP for a, b in zip(track, track[1:])):
+            return   # picked up and set down (or a new episode): nothing to learn from this move
+        check = motion.check_drive(start[:2], poses[-1], start[2], self.params.heading_check_min_cells)
+        if check.reversed:
+            self._engage_estop(
+                f"move {self.moves_done} went {check.distance:.2f} cells {check.off_by_deg:.0f} deg away from the "
+                f"heading it was driven on ({math.degrees(start[2]):.0f} deg): check the camera's encoding (bgr8 "
+                "frames labelled rgb8 swap the marker's red and blue), the marker's mounting (red at the front) and "
+                "the motor wiring (does byte_forward drive forward?)")
 
     def _heading(self, now: float) -> tuple[float, str]:
         if self._pose is not None and now - self._pose[3] <= self.params.pose_timeout:
@@ -296,9 +356,9 @@ class FirebirdBridge(Node):
         values = {"port": p.port, "baud": p.baud, "connected": self.link.is_open, "status": self._status,
                   "moves": self.moves_done, "errors": self.errors,
                   "last byte": "none" if self.last_byte is None else f"{self._name(self.last_byte)} {self.last_byte!r}",
-                  "estop": self.estopped}
+                  "estop": self.estopped, "estop reason": self.estop_reason or "none"}
         if self.estopped:
-            level, message = diagnostics.WARN, "emergency stop engaged; actions refused"
+            level, message = diagnostics.WARN, f"emergency stop engaged ({self.estop_reason}); actions refused"
         elif not self.link.is_open:
             level, message = diagnostics.ERROR, f"not connected to {p.port}"
         else:

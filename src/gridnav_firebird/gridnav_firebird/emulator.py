@@ -8,6 +8,10 @@ back like the firmware, and decodes the bytes into timestamped motor commands
 (``forward``, ``back``, ``left``, ``right``, ``stop``). The sim node polls it
 and integrates the motion; no kinematics here.
 
+``command_timeout_s`` models a firmware change that the stock firmware lacks: the motors
+stop by themselves once no byte has arrived for that long while they run (docs/firebird.md,
+"Safety"). 0, the default, is the stock firmware: a motion byte stays in force until the next.
+
 The byte map is the protocol's (:class:`gridnav_firebird.protocol.ByteMap`,
 read from the bridge's own ``byte_*`` parameters in ``config/firebird.yaml``),
 so the bridge and the robot it talks to can never disagree.
@@ -62,12 +66,18 @@ class FirmwareEmulator:
     """
 
     def __init__(self, byte_map: ByteMap | None = None, echo: bool = True,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, command_timeout_s: float = 0.0):
         self._master = self._slave = None
+        if not (command_timeout_s >= 0):
+            raise ValueError(f"command_timeout_s must be 0 (none) or positive, got {command_timeout_s}")
         self.decoder = CommandDecoder(byte_map)
         self.echo = echo
         self.clock = clock
         self.echo_dropped = 0
+        self.command_timeout_s = float(command_timeout_s)
+        self.timeouts = 0                  # stops the command timeout made
+        self._running = False              # the last command was a motion
+        self._last_byte_at: float | None = None
         master, slave = os.openpty()
         try:
             # Raw: no line editing, no CR/LF translation, no echo by the tty layer itself
@@ -94,12 +104,23 @@ class FirmwareEmulator:
         if self._master is None:
             raise ValueError("FirmwareEmulator is closed")
         data = self._read_all()
-        if not data:
-            return []
         stamp = self.clock() if now is None else now
+        out = []
+        if (self.command_timeout_s and self._running and self._last_byte_at is not None
+                and stamp - self._last_byte_at > self.command_timeout_s):
+            # The firmware's timer ran out before this poll: the motors stopped (seen at this poll).
+            self._running = False
+            self.timeouts += 1
+            out.append((stamp, "stop"))
+        if not data:
+            return out
         if self.echo:
             self._write(data)
-        return [(stamp, command) for command in self.decoder.feed(data)]
+        self._last_byte_at = stamp
+        commands = self.decoder.feed(data)
+        if commands:
+            self._running = commands[-1] != "stop"
+        return out + [(stamp, command) for command in commands]
 
     def _read_all(self) -> bytes:
         chunks = []
@@ -163,10 +184,10 @@ class RecordingFirmware:
     :meth:`snapshot` is ``[(monotonic time, command), ...]``; :meth:`wait_for` waits on it with a deadline.
     """
 
-    def __init__(self, byte_map: ByteMap | None = None, period: float = 0.002):
+    def __init__(self, byte_map: ByteMap | None = None, period: float = 0.002, command_timeout_s: float = 0.0):
         import threading
 
-        self.emulator = FirmwareEmulator(byte_map)
+        self.emulator = FirmwareEmulator(byte_map, command_timeout_s=command_timeout_s)
         self.device_path = self.emulator.device_path
         self._commands: list[tuple[float, str]] = []
         self._changed = threading.Condition()

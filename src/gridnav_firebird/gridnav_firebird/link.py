@@ -16,12 +16,18 @@ class SerialLinkError(OSError):
 
 
 class SerialLink:
-    """One serial port at ``baud`` 8N1, opened non-blocking for reads."""
+    """One serial port at ``baud`` 8N1, opened non-blocking for reads.
 
-    def __init__(self, port: str, baud: int = 9600, write_timeout: float = 0.2):
+    ``exclusive`` (the bridge's way) locks the port so no second program can interleave bytes;
+    a stop sent in a frozen bridge's place opens it without the lock, which the frozen bridge
+    still holds.
+    """
+
+    def __init__(self, port: str, baud: int = 9600, write_timeout: float = 0.2, exclusive: bool = True):
         self.port = port
         self.baud = baud
         self.write_timeout = write_timeout
+        self.exclusive = exclusive
         self._serial: serial.Serial | None = None
 
     @property
@@ -36,7 +42,7 @@ class SerialLink:
             self._serial = serial.Serial(
                 port=self.port, baudrate=self.baud, bytesize=serial.EIGHTBITS,
                 parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE,
-                timeout=0, write_timeout=self.write_timeout, exclusive=True)
+                timeout=0, write_timeout=self.write_timeout, exclusive=self.exclusive)
         except (serial.SerialException, OSError, ValueError) as exc:
             self._serial = None
             raise SerialLinkError(f"cannot open serial port {self.port} at {self.baud} baud: "

@@ -223,6 +223,8 @@ class PlanRun:
             t += segment.duration
         self._times = times
         self._next = 0
+        self._in_force: bytes | None = None   # the byte played last, and when it was written
+        self._written_at = start
 
     @property
     def done(self) -> bool:
@@ -241,6 +243,49 @@ class PlanRun:
         while not self.done and self._times[self._next] <= now + 1e-9:
             out.append(self.plan.segments[self._next].byte)
             self._next += 1
+        if out:
+            self._in_force, self._written_at = out[-1], now
         return out
 
+    def resend_time(self, period: float, stop: bytes) -> float | None:
+        """When the motion byte in force is to be written again, for a firmware whose command
+        timeout stops the robot after a silence (None: period 0, nothing in force, or a stop)."""
+        if period <= 0 or self.done or self._in_force is None or self._in_force == stop:
+            return None
+        return self._written_at + period
 
+    def resend(self, now: float) -> bytes:
+        """The byte in force, written again now (see :meth:`resend_time`)."""
+        self._written_at = now
+        return self._in_force
+
+
+
+
+@dataclass(frozen=True)
+class DriveCheck:
+    """What the poses before and after a drive say about the heading the bridge drove on."""
+
+    distance: float     # cells the measured position moved
+    off_by_deg: float   # angle between that displacement and the believed heading, 0..180
+    reversed: bool      # moved at least the minimum distance, more than 90 degrees off
+
+
+def check_drive(start: tuple[float, float], end: tuple[float, float], heading: float,
+                min_distance: float) -> DriveCheck:
+    """Compare the measured displacement of a drive with the heading it was driven on.
+
+    Positions are (x column, y row) in cells, ``heading`` radians clockwise from north (towards
+    row 0). A displacement of at least ``min_distance`` cells more than 90 degrees from the
+    heading means the heading the bridge believes is not the robot's: a camera whose red and
+    blue are swapped (bgr8 labelled rgb8), a marker mounted backwards, or motors wired in
+    reverse all look like this.
+    """
+    dx, dy = end[0] - start[0], end[1] - start[1]
+    distance = math.hypot(dx, dy)
+    if distance == 0.0:
+        return DriveCheck(0.0, 0.0, False)
+    hx, hy = math.sin(heading), -math.cos(heading)   # north is -y
+    cos = max(-1.0, min(1.0, (dx * hx + dy * hy) / distance))
+    off = math.degrees(math.acos(cos))
+    return DriveCheck(distance, off, distance >= min_distance and off > 90.0)

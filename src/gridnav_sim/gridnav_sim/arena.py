@@ -28,6 +28,7 @@ from typing import Iterable, NamedTuple
 import numpy as np
 
 from gridnav_core.gridworld import Cell, GridSpec
+from gridnav_core.interfaces import ABORTED
 
 OUTCOMES = ("success", "collision", "timeout")
 WORLDS = ("grid", "physical")   # config/arena.yaml's sets: the ideal robot and camera, and the real-world model
@@ -72,7 +73,7 @@ class EpisodeRecord:
     """One finished episode, as the sim node publishes it on /sim/episode (JSON)."""
 
     episode: int                      # 1, 2, ... since the node started
-    outcome: str                      # success | collision | timeout
+    outcome: str                      # success | collision | timeout | aborted (a fault; never scored)
     moves: int                        # actions played (forward drives in serial mode)
     cost: float                       # eq. 6 length of the moves: 1 straight, 1.41 diagonal, bumps included
     optimal_cost: float               # the planner's cost from the start
@@ -159,6 +160,21 @@ class Arena:
     def shown_state(self, dtype=np.uint8) -> np.ndarray:
         return self.state(self.shown_pose(), dtype)
 
+    def path_so_far(self) -> float:
+        """Cells the robot's centre has travelled in this episode."""
+        raise NotImplementedError
+
+    def abort(self, t: float, reason: str) -> EpisodeRecord | None:
+        """End the episode under way as ``aborted`` (a fault cut it off; it is never scored).
+
+        None when no episode is under way. The robot stays where it is; commands are ignored
+        until the next :meth:`start`.
+        """
+        if self.done:
+            return None
+        return self._finish(t, ABORTED, self.shown_pose(), self.path_so_far(), world=self.label, mode=self.mode,
+                            reason=reason)
+
 
 # ------------------------------------------------------------------ direct: grid
 class ArenaBusy(RuntimeError):
@@ -178,6 +194,7 @@ class GridArena(Arena):
                  label: str = "grid"):
         super().__init__(spec)
         self.label = label
+        self.mode = "direct"
         if not (math.isfinite(move_duration) and move_duration >= 0):
             raise ValueError(f"move_duration must be a number of seconds >= 0, got {move_duration!r}")
         self.move_duration = float(move_duration)
@@ -239,3 +256,6 @@ class GridArena(Arena):
 
     def shown_pose(self) -> Pose:
         return self._pose
+
+    def path_so_far(self) -> float:
+        return self.path_length

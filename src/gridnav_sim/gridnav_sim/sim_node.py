@@ -71,6 +71,8 @@ DESCRIPTIONS = {
     "max_episodes": "episodes after which auto_reset stops (0: no limit)",
     "move_duration": "direct mode: seconds (at time_scale 1) a move is animated over; 0 jumps",
     "poll_rate": "serial mode: reads of the pseudo-terminal per second (at least 100)",
+    "firmware_command_timeout_s": "serial mode: the emulated firmware stops the motors after this many seconds "
+                                  "without a byte while they run (wall clock); 0: never, as the stock firmware",
     "log_throttle_s": "seconds between two log lines about the same kind of refused input",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
@@ -116,7 +118,7 @@ class _SerialInput:
     """Serial mode: motor bytes on the emulated firmware's pseudo-terminal, stamped by the read."""
 
     def __init__(self, node: "SimNode"):
-        self.emulator = FirmwareEmulator()
+        self.emulator = FirmwareEmulator(command_timeout_s=node.params.firmware_command_timeout_s)
         self.device_path = self.emulator.device_path
         pub = node.create_publisher(String, ifc.SIM_SERIAL_PORT.name, ifc.SIM_SERIAL_PORT.pub_qos())
         pub.publish(String(data=self.device_path))
@@ -180,6 +182,7 @@ class SimNode(Node):
         self.pub_episode = self.create_publisher(String, ifc.SIM_EPISODE.name, ifc.SIM_EPISODE.pub_qos())
         self.pub_done = None
         self.create_service(ifc.RESET.srv_type, ifc.RESET.name, self._on_reset)
+        self.create_service(ifc.ABORT_EPISODE.srv_type, ifc.ABORT_EPISODE.name, self._on_abort)
         if p.mode == "direct":
             self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
             self.pub_done.publish(UInt32(data=0))  # latched baseline, as the bridge's
@@ -204,7 +207,7 @@ class SimNode(Node):
         for name in ("camera_rate", "time_scale", "poll_rate", "log_throttle_s"):
             value = getattr(p, name)
             require(math.isfinite(value) and value > 0, NODE_NAME, f"{name} must be a positive number, got {value}")
-        for name in ("reset_pause", "move_duration"):
+        for name in ("reset_pause", "move_duration", "firmware_command_timeout_s"):
             value = getattr(p, name)
             require(math.isfinite(value) and value >= 0, NODE_NAME,
                     f"{name} must be a number of seconds >= 0, got {value}")
@@ -244,6 +247,22 @@ class SimNode(Node):
             self.get_logger().info(f"max_episodes ({limit}) reached: no more episodes start by themselves")
             return
         self._reset_at = now + self.pause_s
+
+    def _on_abort(self, request, response):
+        """A fault cut the episode off (bringup's call when the bridge fails): reported, never scored."""
+        now = time.monotonic()
+        self._advance(now)   # whatever ended on its own before the fault is scored as it ended
+        record = self.arena.abort(now, "stopped by bringup: a fault of the graph (see its log)")
+        self._reset_at = None   # the graph is going down; the next episode starts on reset
+        response.success = True
+        if record is None:
+            response.message = f"episode {self.arena.episode} had already ended"
+        else:
+            self.finished += 1
+            self.pub_episode.publish(String(data=json.dumps(record.to_dict())))
+            self.get_logger().warning(f"episode {record.episode}: aborted after {record.moves} moves (not scored)")
+            response.message = json.dumps(record.to_dict())
+        return response
 
     def _on_reset(self, request, response):
         layout = self._start_episode(time.monotonic())

@@ -23,9 +23,10 @@ Q_SCHEMA = {"type": "object", "properties": {
     "greedy": {**_INT_OR_NULL, "description": "the heading of the largest Q-value"},
     "action": {**_INT_OR_NULL, "description": "the last action sent"}}}
 EPISODE_SCHEMA = {"type": "object", "additionalProperties": True, "properties": {
-    "episode": {"type": "integer"}, "outcome": {"type": "string", "description": "success, collision or timeout"}}}
+    "episode": {"type": "integer"},
+    "outcome": {"type": "string", "description": f"success, collision, timeout or {ifc.ABORTED}"}}}
 STATUS_SCHEMA = {"type": "object", "properties": {
-    "status": {"type": "string", "description": "idle, moving, disconnected or estop"}}}
+    "status": {"type": "string", "description": ", ".join(ifc.FIREBIRD_STATES)}}}
 
 
 @dataclass(frozen=True)

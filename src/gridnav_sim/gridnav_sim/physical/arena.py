@@ -198,6 +198,7 @@ class ContinuousArena(Arena):
         super().__init__(spec)
         self.world = world
         self.label = world.name
+        self.mode = "serial"
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         robot_seed, place_seed = root.spawn(2)
         self.robot = DiffDriveRobot(world.robot, world.motion, world.cell_size_m, seed=robot_seed,
@@ -275,6 +276,9 @@ class ContinuousArena(Arena):
     def shown_pose(self) -> Pose:
         """The pose to draw: the robot's, or after a goal or a collision the pose nudged past the line or into the hit cell."""
         return self._shown if self._shown is not None else self.robot.pose
+
+    def path_so_far(self) -> float:
+        return self._path()
 
     # ----------------------------------------------------------------- inner
     def _path(self) -> float:
