@@ -245,3 +245,14 @@ def test_bad_settings_are_named():
         Trainer(RunSettings(scenario="static"))
     with pytest.raises(ValueError, match="out of range"):
         Trainer(RunSettings(obstacles=99))
+
+
+def test_a_cuda_device_without_cuda_is_named_as_such():
+    import torch
+    from gridnav_agent.devices import device_problem
+
+    assert device_problem("cpu") is None
+    assert "must be cpu, cuda or cuda:N" in device_problem("gpu")
+    if not torch.cuda.is_available():
+        problem = device_problem("cuda")
+        assert "CUDA" in problem and "use device cpu" in problem and "checkpoint" not in problem

@@ -278,6 +278,8 @@ def test_a_checkpoint_without_metadata_is_refused_in_train_mode(domain_id, tmp_p
     ("move_timeout:=0.0", "move_timeout must be a positive number of seconds, got 0.0"),
     ("state_delay:=-0.5", "state_delay must be a number of seconds >= 0"),
     ("mode:=drive", "mode must be infer, train or follow, got 'drive'"),
+    # On this CPU-only machine: the missing CUDA is named, not "the checkpoint cannot be read".
+    ("device:=cuda", "device 'cuda' asked for, but"),
 ])
 def test_bad_agent_parameters_are_named(domain_id, tmp_path, param, message, policy_file):
     res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={policy_file}", "-p", param],

@@ -36,3 +36,50 @@ def test_a_released_domain_can_be_claimed_again():
 def test_a_missing_executable_is_named():
     with pytest.raises(supervise.SuperviseError, match="no executable 'no-such-node'"):
         supervise.find_executable("no-such-node")
+
+
+BEATER = """
+import os, signal, sys, time
+fd, period = os.environ["GRIDNAV_HEARTBEAT"].split(":")
+for _ in range(int(sys.argv[1])):
+    os.write(int(fd), b".")
+    time.sleep(float(period))
+if sys.argv[2] == "freeze":
+    os.kill(os.getpid(), signal.SIGSTOP)
+"""
+
+
+def test_a_heartbeat_that_stops_while_the_process_lives_is_a_stall():
+    """The watch trips on a frozen child (SIGSTOP after a few beats), once, and says how long it waited."""
+    stalls = []
+    proc = supervise.Process([sys.executable, "-c", BEATER, "5", "freeze"], heartbeat_period=0.02)
+    watch = supervise.HeartbeatWatch(proc, 0.3, stalls.append)
+    try:
+        deadline = time.monotonic() + 30
+        while not stalls:
+            assert time.monotonic() < deadline, "no stall seen"
+            time.sleep(0.02)
+        assert watch.beats == 5 and stalls[0] >= 0.3 and watch.stalled == stalls[0]
+        assert proc.alive()   # frozen, not dead
+    finally:
+        watch.close()
+        proc.kill()
+        proc.finish_output()
+    assert len(stalls) == 1
+
+
+def test_a_child_that_exits_or_never_beats_is_no_stall():
+    stalls = []
+    done = supervise.Process([sys.executable, "-c", BEATER, "3", "exit"], heartbeat_period=0.02)
+    silent = supervise.Process([sys.executable, "-c", "import time; time.sleep(1.5)"], heartbeat_period=0.02)
+    watches = [supervise.HeartbeatWatch(p, 0.2, stalls.append) for p in (done, silent)]
+    try:
+        assert done.wait(30) == 0 and silent.wait(30) == 0   # an exit is seen elsewhere; no beat, not armed
+        time.sleep(0.5)
+        assert stalls == [] and watches[0].beats == 3 and watches[1].beats == 0
+    finally:
+        for w, p in zip(watches, (done, silent)):
+            w.close()
+            p.finish_output()
+    with pytest.raises(ValueError, match="without a heartbeat"):
+        supervise.HeartbeatWatch(supervise.Process([sys.executable, "-c", "pass"]), 0.3, stalls.append)

@@ -208,3 +208,27 @@ def test_the_shipped_fast_dds_profile_is_well_formed_and_holds_two_frames():
     segment = root.find(".//dds:transport_descriptor[dds:type='SHM']/dds:segment_size", ns)
     assert int(segment.text) >= 2 * 640 * 512 * 3
     assert root.find(".//dds:participant[@is_default_profile='true']", ns) is not None
+
+
+def test_a_graph_that_is_not_opened_gets_the_localhost_profile_and_an_opened_one_never_inherits_it(tmp_path):
+    from gridnav_core import config
+    from gridnav_core.node import apply_discovery_default
+
+    ours = str(config.config_path("fastdds_localhost.xml"))
+    closed = {}
+    apply_discovery_default(closed)
+    assert closed == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTRTPS_DEFAULT_PROFILES_FILE": ours}
+    # A child that opens the graph, started by a process that had set the default for itself:
+    child = dict(closed, ROS_STATIC_PEERS="192.168.1.20")
+    apply_discovery_default(child)
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in child
+    subnet = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    apply_discovery_default(subnet)
+    assert subnet == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    own = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(tmp_path / "mine.xml")}   # the user's own profile wins
+    apply_discovery_default(own)
+    assert own["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(tmp_path / "mine.xml")
+    assert "<address>127.0.0.1</address>" in Path(ours).read_text()
+    assert "<address>127.0.0.1</address>" in config.config_path("fastdds.xml").read_text()   # the speed opt-in too
+    assert "interfaceWhiteList" not in config.config_path("fastdds_network.xml").read_text()
+

@@ -180,19 +180,27 @@ def test_perception_reports_frames_and_rejected_frames_by_kind(probe, domain_id)
         probe.wait_for_subscriber(images, timeout=15)
         mono = Image(height=512, width=640, encoding="mono8", step=640, data=bytes(640 * 512))
         good = image_codec.fill(Image(), ArenaRenderer(SPEC).render_cell((4, 4), 0.0, [(2, 2)]), "rgb8")
-        deadline = time.monotonic() + 20
-        since = time.monotonic()
-        while True:   # keep-last-1: each frame is sent until it has been read
+        # Perception reads keep-last-1: a frame sent right behind another can replace it unread. So one
+        # kind at a time, each sent until perception has reported it: the bad frame, then the good one.
+        deadline = time.monotonic() + 30
+        while True:
             images.publish(mono)
-            images.publish(good)
             try:
-                probe.wait_for("/grid_state", timeout=0.3, since=since)
-                status = report(probe, "perception", lambda v: int(v.get("rejected encoding", 0)) >= 1, timeout=1.0)
+                report(probe, "perception", lambda v: int(v.get("rejected encoding", 0)) >= 1, timeout=0.5)
                 break
             except TimeoutError:
                 assert time.monotonic() < deadline, perception.output()[-2000:]
-        assert int(status.value("published")) >= 1 and int(status.value("frames")) >= 2
-        assert int(status.value("rejected")) == int(status.value("rejected encoding"))
+        since = time.monotonic()
+        while True:
+            images.publish(good)
+            try:
+                probe.wait_for("/grid_state", timeout=0.5, since=since)
+                break
+            except TimeoutError:
+                assert time.monotonic() < deadline, perception.output()[-2000:]
+        status = report(probe, "perception", lambda v: int(v.get("published", 0)) >= 1, timeout=10.0)
+        assert int(status.value("frames")) >= 2
+        assert int(status.value("rejected")) == int(status.value("rejected encoding")) >= 1
     finally:
         perception.stop()
 

@@ -8,6 +8,7 @@ polls it; the test's probe node plays the agent and the camera.
 import math
 import re
 import os
+import signal
 import threading
 import time
 
@@ -346,3 +347,81 @@ def test_an_action_flood_and_line_noise_are_logged_a_few_lines_at_a_time(robot, 
         assert refusals <= 2 + flood_s, f"{refusals} lines for a flood of {flood_s:.2f} s"
         assert int(noise.group(1)) > 1000
         assert max(len(line) for line in out.splitlines()) <= 600, "a line longer than the cap"
+
+
+def test_a_drive_is_written_again_for_a_firmware_with_a_command_timeout(probe, domain_id):
+    """resend_period: the forward byte goes out again during a long drive, so a firmware that stops
+    after a silence keeps a healthy move going; and when the bridge freezes mid-drive, such a
+    firmware (emulated: command_timeout_s) stops the robot by itself, with nothing more on the line."""
+    with Robot(command_timeout_s=0.5) as robot, NodeProcess(
+            "firebird_bridge", domain_id=domain_id,
+            params=params(robot.path, drive_time_per_cell=2.0, resend_period=0.1)) as bridge:
+        robot.wait(lambda log: log, timeout=15)
+        _, action, pose = ros_setup(probe)
+        probe.wait_for("/firebird/status", lambda m: m.data == "idle")
+        send_pose(probe, pose, 0.0)                       # facing north: a drive, no turn
+        t0 = time.monotonic()
+        action.publish(UInt8(data=N))
+        move = robot.wait_move(t0)
+        names = [c for _, c in move]
+        assert names[-1] == "stop" and set(names[:-1]) == {"forward"} and len(names) >= 3, names
+        probe.wait_for("/move_done", lambda m: m.data == 1, since=t0)
+        # Frozen mid-drive: the emulated firmware's timeout stops the robot, the bridge sends nothing.
+        t1 = time.monotonic()
+        action.publish(UInt8(data=N))
+        robot.wait(lambda log: any(c == "forward" for _, c in log), timeout=5, since=t1)
+        os.kill(bridge.proc.pid, signal.SIGSTOP)
+        try:
+            frozen = time.monotonic()
+            robot.wait(lambda log: any(c == "stop" for _, c in log), timeout=10, since=frozen)
+            assert robot.emulator.timeouts == 1, robot.log(t1)
+        finally:
+            os.kill(bridge.proc.pid, signal.SIGCONT)
+
+
+def drive_with_poses(probe, pose, action, heading, step):
+    """Publish a pose stream (20 Hz) that moves ``step`` cells per frame along y while the bridge drives."""
+    stop = threading.Event()
+
+    def stream():
+        y = 6.5
+        while not stop.is_set():
+            pose.publish(Pose2D(x=4.5, y=y, theta=heading))
+            y += step
+            time.sleep(0.05)
+    thread = threading.Thread(target=stream, daemon=True)
+    thread.start()
+    return stop, thread
+
+
+@pytest.mark.parametrize("way", ["as believed", "backwards"])
+def test_a_drive_that_went_the_other_way_engages_the_emergency_stop(robot, probe, domain_id, way):
+    """The bridge believes the robot faces north (the pose says so) and drives it; the camera then shows
+    it going north (fine) or south (a reversed heading: bgr8 frames labelled rgb8, a marker turned
+    round, motors wired backwards): the latched stop, with what to check."""
+    with NodeProcess("firebird_bridge", domain_id=domain_id, params=params(robot.path, drive_time_per_cell=1.0)) \
+            as bridge:
+        robot.wait(lambda log: log, timeout=15)
+        _, action, pose = ros_setup(probe)
+        probe.wait_for("/firebird/status", lambda m: m.data == "idle")
+        stop, thread = drive_with_poses(probe, pose, action, 0.0, -0.06 if way == "as believed" else 0.06)
+        try:
+            time.sleep(0.2)   # a few poses in before the action, so the move starts from a fresh one
+            t0 = time.monotonic()
+            action.publish(UInt8(data=N))
+            probe.wait_for("/move_done", lambda m: m.data == 1, since=t0, timeout=10)
+            if way == "backwards":
+                probe.wait_for("/firebird/status", lambda m: m.data == "estop", since=t0)
+                line = bridge.wait_for_output(r"emergency stop \(move 1 went ([\d.]+) cells (\d+) deg away.*"
+                                              r"check the camera's encoding")
+                assert float(line.group(1)) >= 0.3 and int(line.group(2)) > 90
+                action.publish(UInt8(data=N))
+                bridge.wait_for_output(r"refused action 0: emergency stop engaged")
+            else:
+                t1 = time.monotonic()
+                action.publish(UInt8(data=N))                 # moves on: no stop engaged
+                probe.wait_for("/move_done", lambda m: m.data == 2, since=t1, timeout=10)
+                assert "emergency stop" not in bridge.output()
+        finally:
+            stop.set()
+            thread.join(2)

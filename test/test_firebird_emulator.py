@@ -160,3 +160,44 @@ def test_closed_emulator_is_refused():
     with pytest.raises(ValueError, match="closed"):
         emulator.poll()
     emulator.close()                             # twice is harmless
+
+
+def test_a_stop_can_be_written_past_the_exclusive_lock_of_a_frozen_holder():
+    """What bringup does for a frozen bridge: the bridge still holds the port's lock; a second link
+    opened without it gets the stop byte through."""
+    with FirmwareEmulator(STOCK) as emulator, SerialLink(emulator.device_path) as frozen:
+        with SerialLink(emulator.device_path, exclusive=False) as stand_in:
+            stand_in.write(b"5")
+        assert [c for _, c in poll_until(emulator, 1)] == ["stop"]
+        assert frozen.is_open
+
+
+def test_the_command_timeout_stops_running_motors_after_a_silence_and_only_then():
+    with FirmwareEmulator(STOCK, command_timeout_s=0.5) as emulator:
+        with serial.Serial(emulator.device_path, 9600, timeout=0.5) as port:
+            port.write(b"8")
+            assert wait_poll(emulator, 10.0) == [(10.0, "forward")]
+            assert emulator.poll(now=10.4) == []            # within the timeout: still driving
+            port.write(b"8")                                 # the bridge's resend
+            assert wait_poll(emulator, 10.45) == [(10.45, "forward")]
+            assert emulator.poll(now=10.9) == []             # 0.45 s after the resend
+            assert emulator.poll(now=10.96) == [(10.96, "stop")] and emulator.timeouts == 1
+            assert emulator.poll(now=20.0) == []             # stopped: nothing more to time out
+            port.write(b"5")
+            assert wait_poll(emulator, 21.0) == [(21.0, "stop")]
+            assert emulator.poll(now=30.0) == [] and emulator.timeouts == 1   # stopped robots never time out
+    with FirmwareEmulator(STOCK) as stock:                   # the stock firmware: no timeout at all
+        with serial.Serial(stock.device_path, 9600, timeout=0.5) as port:
+            port.write(b"8")
+            assert wait_poll(stock, 0.0) == [(0.0, "forward")]
+            assert stock.poll(now=100.0) == [] and stock.timeouts == 0
+    with pytest.raises(ValueError, match="command_timeout_s"):
+        FirmwareEmulator(STOCK, command_timeout_s=-1)
+
+
+def wait_poll(emulator, now, timeout=2.0):
+    """Poll at the fixed time ``now`` until what was written arrives."""
+    got, deadline = [], time.monotonic() + timeout
+    while not got and time.monotonic() < deadline:
+        got = emulator.poll(now=now)
+    return got

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from gridnav_firebird.motion import (
-    Calibration, HeadingTracker, PlanRun, Segment, action_heading, aim_at_cell_centre, check_action, normalize,
-    plan_move, turn_angle)
+    Calibration, DriveCheck, HeadingTracker, PlanRun, Segment, action_heading, aim_at_cell_centre, check_action,
+    check_drive, normalize, plan_move, turn_angle)
 from gridnav_firebird.protocol import ByteMap, EchoChecker, ProtocolError
 
 N, NE, E, SE, S, SW, W, NW = range(8)
@@ -229,3 +229,32 @@ def test_echo_checker_matches_resyncs_and_flags_silence():
     small = EchoChecker(keep=4)
     small.sent(b"5" * 10, now=0.0)
     assert small.lost == 6 and small.overdue(1.0, 0.5) == 4
+
+
+def test_the_motion_byte_in_force_is_due_again_every_resend_period():
+    cal = Calibration(turn_time_per_45deg=0.3, drive_time_per_cell=1.0, pause_after_turn=0.2)
+    run = PlanRun(plan_move(0.0, 2, cal), start=10.0)     # east from north: right, stop, forward, stop
+    stop = ByteMap().stop
+    assert run.resend_time(0.1, stop) is None             # nothing played yet
+    assert run.due(10.0) == [b"6"]
+    assert run.resend_time(0.1, stop) == pytest.approx(10.1) and run.resend_time(0.0, stop) is None
+    assert run.resend(10.12) == b"6" and run.resend_time(0.1, stop) == pytest.approx(10.22)
+    assert run.due(10.6) == [b"5"]                         # the pause after the turn: a stop is not resent
+    assert run.resend_time(0.1, stop) is None
+    assert run.due(10.8) == [b"8"] and run.resend_time(0.25, stop) == pytest.approx(11.05)
+    assert run.due(11.8) == [b"5"] and run.done and run.resend_time(0.1, stop) is None
+
+
+@pytest.mark.parametrize("end, reversed_, off", [
+    ((4.5, 5.6), False, 0.0),      # north, as believed
+    ((4.5, 7.4), True, 180.0),     # south: the other way
+    ((5.4, 6.5), False, 90.0),     # east: at right angles, not beyond
+    ((5.2, 7.2), True, 135.0),     # south-east: more than 90 degrees off
+    ((4.5, 6.7), False, 180.0),    # backwards but only 0.2 cells: too little to judge
+])
+def test_a_drive_is_judged_by_its_displacement_against_the_heading(end, reversed_, off):
+    check = check_drive((4.5, 6.5), end, 0.0, min_distance=0.3)
+    assert check.reversed == reversed_ and check.off_by_deg == pytest.approx(off, abs=0.5)
+    east = check_drive((4.5, 6.5), (5.5, 6.5), math.pi / 2, min_distance=0.3)   # headings are clockwise from north
+    assert not east.reversed and east.off_by_deg == pytest.approx(0.0, abs=1e-6)
+    assert check_drive((4.5, 6.5), (4.5, 6.5), 0.0, 0.3) == DriveCheck(0.0, 0.0, False)

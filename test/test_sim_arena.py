@@ -267,3 +267,38 @@ def test_grid_arena_goal_and_bump():
     g.act(0.0, NE)
     done, record = g.advance(0.0)
     assert record.outcome == "success" and record.moves == 2 and record.cost == pytest.approx(2.41)
+
+
+def test_an_aborted_episode_ends_where_the_robot_is_and_ignores_the_rest_of_the_move():
+    p = Player(IDEAL, (6, 2), [])
+    p.arena.command(0.0, "forward")                 # a drive the bridge never finished (frozen, say)
+    p.arena.advance(0.3)
+    at = p.arena.robot.pose
+    record = p.arena.abort(0.3, "a fault")
+    assert record.outcome == "aborted" and record.to_dict()["reason"] == "a fault"
+    assert record.final_pose[:2] == [round(at.x, 6), round(at.y, 6)] and record.moves == 1
+    assert p.arena.abort(0.4, "again") is None          # nothing under way any more
+    p.arena.command(0.5, "forward")
+    p.arena.advance(1.5)
+    assert p.arena.robot.pose[:2] == at[:2], "the robot went on after the abort"
+    g = GridArena(SPEC, move_duration=1.0)
+    g.start(0.0, 1, (3, 3), [], optimal_cost=3.0)
+    g.act(0.0, N)
+    g.advance(0.65)
+    assert g.abort(0.65, "a fault").outcome == "aborted" and g.done
+
+
+def test_the_byte_in_force_written_again_is_the_same_move():
+    """The bridge's resend (for a firmware with a command timeout): one move, one cell, however often
+    its forward byte is written, the same as when it is written once."""
+    once, resent = Player(IDEAL, (6, 2), []), Player(IDEAL, (6, 2), [])
+    drive = calibration(IDEAL).drive_time_per_cell
+    for p, times in ((once, [0.0]), (resent, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2])):
+        for t in times:
+            if t < drive:
+                p.arena.command(t, "forward")
+        p.arena.command(drive, "stop")
+        p.arena.advance(drive + 0.5)
+    assert resent.arena.moves == once.arena.moves == 1 and resent.arena.cost == once.arena.cost
+    assert resent.arena.robot.pose == once.arena.robot.pose
+    assert resent.arena.robot.pose[:2] == pytest.approx((2.5, 5.5), abs=1e-6)

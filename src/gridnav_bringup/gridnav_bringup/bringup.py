@@ -46,7 +46,8 @@ import yaml
 from gridnav_core import config, interfaces as ifc
 from gridnav_core.node import new_context, watch_lifeline
 
-from . import safety, supervise
+from . import safety
+from . import supervise
 
 BRINGUP_FILE = "bringup.yaml"
 SIM = "sim"
@@ -755,7 +756,9 @@ class Bringup:
         total = f"/{self.args.episodes}" if self.args.episodes else ""
         moves = record.get("moves", record.get("steps"))   # the sim's record, or the agent's
         text = f"episode {number}{total}: {record.get('outcome')} after {moves} moves"
-        if "cost" in record:
+        if record.get("outcome") == ifc.ABORTED:
+            text += " (cut off by a fault: not scored)"
+        elif "cost" in record:
             cost, optimal = record.get("cost", float("nan")), record.get("optimal_cost", float("nan"))
             text += f", cost {cost:.2f} (optimal {optimal:.2f})"
         self.say(text)

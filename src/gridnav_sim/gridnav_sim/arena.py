@@ -173,7 +173,7 @@ class Arena:
         if self.done:
             return None
         return self._finish(t, ABORTED, self.shown_pose(), self.path_so_far(), world=self.label, mode=self.mode,
-                            reason=reason)
+                            extra={"reason": reason})
 
 
 # ------------------------------------------------------------------ direct: grid

@@ -238,12 +238,20 @@ class ContinuousArena(Arena):
         self._shown = self._hit = self._contact = None
 
     def command(self, t: float, name: str) -> None:
-        """A motor command that arrived at wall time ``t``."""
+        """A motor command that arrived at wall time ``t``.
+
+        The byte already in force, again (the bridge's resend for a firmware with a command
+        timeout), changes nothing: the firmware sets the same motor outputs, and the move is
+        the same move.
+        """
+        repeat = name == self._last_received and name != "stop"
         self._last_received = name
         if self.done:
             return
         if self._hold:
             self._hold = name != "stop"
+            return
+        if repeat:
             return
         self.robot.command(t, name)
 
