@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(PY) bench/perception_fps.py
 	$(PY) bench/loop_latency.py
 	$(PY) bench/loop_latency.py --modes separate --fastdds-profile config/fastdds.xml
+	$(PY) bench/loop_latency.py --modes separate --fastdds-profile builtin
 	$(PY) bench/learning.py
 	$(PY) bench/paper_preset_time.py
 	$(PY) bench/collect.py

@@ -236,6 +236,16 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
             "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
 
+#: A default participant profile that sets nothing: Fast DDS's builtin transports.
+BUILTIN_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <participant profile_name="builtin" is_default_profile="true"><rtps/></participant>
+  </profiles>
+</dds>
+"""
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=300)
@@ -243,11 +253,17 @@ def main() -> int:
     parser.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"])
     parser.add_argument("--fastdds-profile", metavar="XML", default="",
                         help="every process reads this Fast DDS profile (config/fastdds.xml: frames through shared "
-                             "memory); writes docs/bench/loop_latency_profile.md instead")
+                             "memory); writes docs/bench/loop_latency_profile.md instead. 'builtin': Fast DDS's own "
+                             "transports on every interface, as before gridnav's localhost profile "
+                             "(docs/bench/loop_latency_builtin.md)")
     args = parser.parse_args()
-    if args.fastdds_profile:   # before any participant exists, here or in a child (they inherit it)
-        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(args.fastdds_profile).resolve())
     with tempfile.TemporaryDirectory() as tmp:
+        if args.fastdds_profile == "builtin":   # a default profile that changes nothing: Fast DDS's own transports
+            builtin = Path(tmp) / "builtin.xml"
+            builtin.write_text(BUILTIN_PROFILE)
+            os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(builtin)
+        elif args.fastdds_profile:   # before any participant exists, here or in a child (they inherit it)
+            os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(args.fastdds_profile).resolve())
         policy = make_policy(Path(tmp))
         results = []
         domain = supervise.claim_domain().domain   # a tools' domain (not the tests'), held against other experiments
@@ -261,7 +277,9 @@ def main() -> int:
                       + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
     modes = " ".join(args.modes)
     profile = f" --fastdds-profile {args.fastdds_profile}" if args.fastdds_profile else ""
-    title = ("Loop latency with gridnav's Fast DDS profile (opt-in)" if profile
+    builtin = args.fastdds_profile == "builtin"
+    title = ("Loop latency with Fast DDS's own transports (before gridnav's localhost profile)" if builtin
+             else "Loop latency with gridnav's Fast DDS profile (opt-in)" if profile
              else "Loop latency: camera frame to serial command")
     lines = [f"# {title}", "",
              f"Command: `.venv/bin/python bench/loop_latency.py --samples {args.samples} --sizes {' '.join(args.sizes)}"
@@ -274,11 +292,16 @@ def main() -> int:
              "with one executor (`bringup --compose`, `ros2 run gridnav_core container perception agent`), the "
              "frame and the grid state go from node to node as arrays; the bridge is a process of its own in both. "
              "The agent's decision runs its network in NumPy (gridnav_agent.networks.NumpyForward). "
-             + ("Every process reads the Fast DDS profile named (config/fastdds.xml: a 4 MiB shared-memory segment, "
-                "so a frame does not go over loopback UDP in fragments; not the default, docs/interfaces.md)."
-                if profile else "Fast DDS's default transports (a frame bigger than its 512 KiB shared-memory "
-                "segment goes over loopback UDP; `--fastdds-profile config/fastdds.xml` measures the opt-in profile, "
-                "loop_latency_profile.md)."),
+             + ("Fast DDS's own transports (shared memory with its 512 KiB segment, UDPv4 on every interface): "
+                "what every gridnav process used before the localhost profile (docs/security.md)." if builtin else
+                "Every process reads the Fast DDS profile named (config/fastdds.xml: a 4 MiB shared-memory segment, "
+                "so a frame does not go over loopback UDP in fragments, and UDP on loopback only; not the default, "
+                "docs/interfaces.md)." if profile else
+                "gridnav's default Fast DDS profile (config/fastdds_localhost.xml: shared memory with Fast DDS's "
+                "512 KiB segment, UDP on the loopback interface only, docs/security.md); a frame bigger than the "
+                "segment goes over loopback UDP. `--fastdds-profile config/fastdds.xml` measures the opt-in profile "
+                "(loop_latency_profile.md), `--fastdds-profile builtin` Fast DDS's own transports "
+                "(loop_latency_builtin.md)."),
              "",
              "| frame size | mode | samples | median | p95 | p99 | max | median hops: frame to grid state, to byte |",
              "|---|---|---|---|---|---|---|---|"]
@@ -288,7 +311,8 @@ def main() -> int:
     for r in results:
         lines.append(f"- {r['size']}, {r['mode']}: p95 {r['p95']:.1f} ms, "
                      f"{'met' if r['p95'] <= GOAL_P95_MS else 'NOT met'}.")
-    fragment.write("loop_latency_profile.md" if profile else "loop_latency.md", lines)
+    fragment.write("loop_latency_builtin.md" if builtin else "loop_latency_profile.md" if profile
+                   else "loop_latency.md", lines)
     return 0
 
 
