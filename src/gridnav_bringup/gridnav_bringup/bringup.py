@@ -404,6 +404,7 @@ class Bringup:
         self._ros = None   # (context, node, executor): bringup's own node, which hears the episodes
         self._stall: tuple | None = None   # (child, gap, port, error): set by a heartbeat watch's thread
         self._stall_handled = False
+        self._abort_wanted = False   # a fault cut the episode off: the referee reports it on the way out
         self.stop_key: safety.StopKey | None = None
         self._key_pressed = None   # a guard condition of bringup's node: the stop key was pressed
         self._estop_client = None
@@ -627,7 +628,7 @@ class Bringup:
                 if not child.alive():
                     if child.name == BRIDGE:
                         self._stop_robot(child)   # the bridge can no longer send its parting stop
-                    self._abort_episode()
+                    self._abort_wanted = True     # reported by _shutdown, once the robot is stopped
                     self._fail(f"{child.name} exited unexpectedly with status {child.proc.returncode}; "
                                "stopping the others")
                     break
@@ -666,7 +667,7 @@ class Bringup:
             text += (f"; sent the stop byte to {port} in its place" if error is None
                      else f"; the stop byte could not be sent in its place: {error}")
         child.process.kill()
-        self._abort_episode()
+        self._abort_wanted = True
         self._fail(f"{text}; killed it, stopping the graph")
 
     def _abort_episode(self) -> None:
@@ -783,6 +784,13 @@ class Bringup:
             self._handle_stall()   # a stall while the graph was still starting
         if self.stop_reason:
             self.say(f"stopping ({self.stop_reason})")
+        if self._abort_wanted:
+            # The robot first: the bridge's parting stop, at once; then the referee (the sim, or the
+            # agent), still running, reports the episode the fault cut off as aborted.
+            for child in self.children:
+                if child.name == BRIDGE:
+                    child.interrupt()
+            self._abort_episode()
         # Everything but the sim first: the bridge's parting stop byte needs the sim's serial line.
         # The recorder last of all, so the bag holds everything the others said on their way out.
         first = [c for c in self.children if c.name not in (SIM, RECORDER)]
@@ -790,7 +798,8 @@ class Bringup:
         recorder = [c for c in self.children if c.name == RECORDER]
         for group in (first, sim, recorder):
             for child in group:
-                child.interrupt()
+                if not child.process.interrupted:   # once: a second SIGINT could cut a parting stop short
+                    child.interrupt()
             deadline = time.monotonic() + timeout
             for child in group:
                 if child.process.wait(max(deadline - time.monotonic(), 0.0)) is None:
