@@ -712,7 +712,12 @@ class Bringup:
         if not self.stop_key.active:
             return
         ns = getattr(self.args, "namespace", "")
-        if any(n["name"] == BRIDGE for n in nodes):
+        bridge = any(n["name"] == BRIDGE for n in nodes)
+        service = ifc.ESTOP if bridge else ifc.AGENT_PAUSE
+        # Made now, not at the first press: by then discovery has matched it with the server, and
+        # the request goes out at once (a client made at the press waited up to 0.1 s for that).
+        self._estop_client = self._ros[1].create_client(service.srv_type, service.absolute(ns))
+        if bridge:
             self.say(f"press {safety.STOP_KEY_NAME} to stop the robot (the emergency stop, latched); release it with "
                      f"`ros2 service call {ifc.ESTOP.absolute(ns)} std_srvs/srv/SetBool \"{{data: false}}\"`, then "
                      f"resume with `ros2 service call {ifc.AGENT_PAUSE.absolute(ns)} std_srvs/srv/SetBool "
@@ -725,12 +730,7 @@ class Bringup:
         """bringup's executor, woken by the stop key: ask for the stop now (the reply is only logged)."""
         from std_srvs.srv import SetBool
 
-        _, node, _ = self._ros
-        ns = getattr(self.args, "namespace", "")
         bridge = any(c.name == BRIDGE for c in self.children)
-        service = ifc.ESTOP if bridge else ifc.AGENT_PAUSE
-        if self._estop_client is None:
-            self._estop_client = node.create_client(service.srv_type, service.absolute(ns))
         client = self._estop_client
         if not client.service_is_ready():
             self.say(f"{safety.STOP_KEY_NAME}: {client.srv_name} is not there" +

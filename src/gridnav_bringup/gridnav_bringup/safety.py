@@ -25,6 +25,8 @@ from typing import Callable, Mapping
 
 from gridnav_core import config
 
+from .supervise import Waker
+
 BRIDGE_NODE = "firebird_bridge"
 STOP_KEY = b" "
 STOP_KEY_NAME = "Space"
@@ -64,7 +66,7 @@ class StopKey:
         self._fd: int | None = None
         self._saved = None
         self._thread: threading.Thread | None = None
-        self._wake_r = self._wake_w = None
+        self._waker: Waker | None = None
         try:
             fd = self._stream.fileno()
         except (AttributeError, OSError, ValueError):
@@ -79,7 +81,7 @@ class StopKey:
             return
         self._fd = fd
         atexit.register(self.close)   # a way out that skips bringup's own finally still gives it back
-        self._wake_r, self._wake_w = os.pipe()
+        self._waker = Waker()
         self._thread = threading.Thread(target=self._read, name="stop-key", daemon=True)
         self._thread.start()
 
@@ -88,7 +90,7 @@ class StopKey:
         return self._fd is not None
 
     def _read(self) -> None:
-        fd, wake = self._fd, self._wake_r
+        fd, wake = self._fd, self._waker.fd
         try:
             while True:
                 ready, _, _ = select.select([fd, wake], [], [])
@@ -113,18 +115,11 @@ class StopKey:
 
     def close(self) -> None:
         """Stop reading and give the terminal back its mode; safe to call twice."""
-        if self._wake_w is not None:
-            try:
-                os.write(self._wake_w, b"x")
-            except OSError:
-                pass
+        if self._waker is not None:
+            self._waker.wake()
             if self._thread is not None:
                 self._thread.join(1.0)
-            for fd in (self._wake_r, self._wake_w):
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-            self._wake_r = self._wake_w = None
+            self._waker.close()
+            self._waker = None
         self.suspend()
         self._fd = None

@@ -269,6 +269,27 @@ class Process:
 _running: list[Process] = []
 
 
+class Waker:
+    """A self-pipe: a thread waiting in ``select`` on :attr:`fd` besides its own file wakes when
+    :meth:`wake` is called, so it never waits on a file that is closed under it."""
+
+    def __init__(self):
+        self.fd, self._write = os.pipe()
+
+    def wake(self) -> None:
+        try:
+            os.write(self._write, b"x")
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        for fd in (self.fd, self._write):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
 class HeartbeatWatch:
     """Watches a child's heartbeat on a thread of its own; ``on_stall(gap)`` once if it stops.
 
@@ -289,20 +310,20 @@ class HeartbeatWatch:
         self.longest_gap = 0.0
         self.stalled: float | None = None   # the gap that tripped the watch
         self._last: float | None = None
-        self._wake_r, self._wake_w = os.pipe()   # close() wakes the thread: it never waits on a closed fd
+        self._waker: Waker | None = Waker()
         self._thread = threading.Thread(target=self._watch, name=f"heartbeat-{process.name}", daemon=True)
         self._thread.start()
 
     def _watch(self) -> None:
         import select
 
-        fd = self.process.heartbeat_fd
+        fd, wake = self.process.heartbeat_fd, self._waker.fd
         try:
             while True:
                 wait = 0.5 if self._last is None else max(self._last + self.timeout - self.clock(), 0.0)
-                ready, _, _ = select.select([fd, self._wake_r], [], [], wait)
+                ready, _, _ = select.select([fd, wake], [], [], wait)
                 now = self.clock()
-                if self._wake_r in ready:
+                if wake in ready:
                     return
                 if ready:
                     data = os.read(fd, 4096)
@@ -318,19 +339,14 @@ class HeartbeatWatch:
                     return
         except OSError:
             return
-        finally:
-            os.close(self._wake_r)
 
     def close(self) -> None:
         """Stop watching (before the process's finish_output closes the pipe)."""
-        if self._wake_w is not None:
-            try:
-                os.write(self._wake_w, b"x")
-            except OSError:
-                pass
+        if self._waker is not None:
+            self._waker.wake()
             self._thread.join(2.0)
-            os.close(self._wake_w)
-            self._wake_w = None
+            self._waker.close()
+            self._waker = None
 
 
 def running() -> list[Process]:
