@@ -14,7 +14,8 @@
 #                       place, the bridge on the robot's serial port PORT; the
 #                       episodes come from the agent (/agent/episode)
 #
-# Options on the command line win over this file. See docs/bringup.md.
+# Options on the command line win over this file. These three and --compose
+# are modes, each declared in gridnav_bringup/modes.py. See docs/bringup.md.
 
 # ROS_DOMAIN_ID of every process; null: the environment's (else 0).
 domain_id: null

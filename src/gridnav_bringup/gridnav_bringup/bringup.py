@@ -3,7 +3,7 @@
     ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical] [--mode serial|direct]
                                      [--policy PATH] [--time-scale K] [--domain-id D] [--config FILE]
                                      [--namespace /robot1] [--record DIR] [--foxglove [PORT]]
-                                     [--camera SOURCE --port /dev/ttyUSB0]
+                                     [--camera SOURCE --port /dev/ttyUSB0] [--compose]
 
 By default: the sim in serial mode, perception, the agent in infer mode with
 the newest ``runs/*/policy.pt`` under the current folder, and the Firebird
@@ -14,7 +14,9 @@ every line it prints comes out prefixed with its name. ``--camera SOURCE
 the bridge on the robot's serial port, no sim. ``--foxglove [PORT]`` adds
 the viz node (RViz topics, a Foxglove WebSocket server); ``--record DIR``
 records the session as a rosbag2 bag (``ros2 bag record``), started first and
-stopped last.
+stopped last; ``--compose`` runs the frames' producer, perception and the agent in one
+process. These four are modes, each declared once in :mod:`gridnav_bringup.modes`
+(what it turns on, leaves out, sets, fills and refuses); :func:`plan_graph` applies them.
 
 The children are :class:`gridnav_bringup.supervise.Process` es: Ctrl-C
 (SIGINT) or SIGTERM is forwarded to them, they are awaited with a deadline and
@@ -32,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import signal
 import sys
@@ -46,33 +47,26 @@ import yaml
 from gridnav_core import config, interfaces as ifc
 from gridnav_core.node import new_context, watch_lifeline
 
+from . import modes
 from . import safety
 from . import supervise
+from .modes import RECORDER, SIM, BringupError
 
 BRINGUP_FILE = "bringup.yaml"
-SIM = "sim"
 BRIDGE = "firebird_bridge"   # the node that holds the robot's serial port
-CAMERA = "camera"            # --camera: the real camera in the sim's place
-VIZ = "viz"                  # --foxglove: the live view
-RECORDER = "recorder"        # --record: ros2 bag record, stopped last
 PORT_LINE = re.compile(r"serial port: (\S+)")
 # What a recorder prints for each topic it subscribes to: ros2_lite, rosbag2.
 RECORDING_LINE = re.compile(r"\brecording (/\S+) \(|Subscribed to topic '(/[^']+)'")
-PLACEHOLDERS = ("{policy}", "{serial_port}", "{camera}", "{record_dir}")
 ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes", "enabled", "time_scaled",
               "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat"}
-FOXGLOVE_DEFAULT = object()   # --foxglove without a port: the viz node's own
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
               "  then start bringup in the folder that holds runs/, or pass --policy PATH")
 
 
-class BringupError(Exception):
-    """A configuration problem: bringup cannot start the graph (exit status 2)."""
-
-
 # --------------------------------------------------------------------- planning
-def parse_args(argv=None) -> argparse.Namespace:
+def parser(declared=modes.MODES) -> argparse.ArgumentParser:
+    """bringup's options: its own, then the modes' (``declared``: the modes there are)."""
     ap = argparse.ArgumentParser(prog="bringup", description="Start sim, perception, agent and Firebird bridge "
                                  "as separate processes from config/bringup.yaml.")
     ap.add_argument("--episodes", type=int, default=None,
@@ -87,19 +81,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--namespace", default="",
                     help="run the whole graph under this namespace (/robot1: /robot1/grid_state, ...), "
                          "e.g. one robot of a fleet (docs/fleet.md)")
-    ap.add_argument("--camera", metavar="SOURCE",
-                    help="the real-robot graph, no sim: the camera node on SOURCE (/dev/video0, an index such as 0, "
-                         "a video file or a stream URL) and the bridge on --port")
-    ap.add_argument("--port", metavar="PORT", help="with --camera: the robot's serial port (/dev/ttyUSB0)")
-    ap.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_DEFAULT, metavar="PORT",
-                    help="also start the viz node: RViz topics and a Foxglove WebSocket server on PORT "
-                         "(default: the viz node's, 8765; -1: any free port)")
-    ap.add_argument("--record", metavar="DIR",
-                    help="record the whole session into the new rosbag2 bag folder DIR (ros2 bag record -a, MCAP)")
-    ap.add_argument("--compose", action="store_true",
-                    help="run the frames' producer (sim or camera), perception and the agent as nodes of one "
-                         "process (gridnav_core's container): frames and states go between them as arrays, "
-                         "not through DDS (loop latency: docs/interfaces.md)")
+    modes.add_options(ap, declared)
+    return ap
+
+
+def parse_args(argv=None, declared=modes.MODES) -> argparse.Namespace:
+    ap = parser(declared)
     args = ap.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         ap.error("--episodes must be at least 1")
@@ -110,18 +97,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.namespace and not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", args.namespace):
         ap.error(f"--namespace {args.namespace!r} is not a ROS namespace (like /robot1)")
     args.namespace = "/" + args.namespace.strip("/") if args.namespace else ""
-    if args.camera is not None:
-        if not args.camera.strip():
-            ap.error("--camera needs a SOURCE: /dev/video0, an index such as 0, a video file or a stream URL")
-        if args.port is None:
-            ap.error("--camera needs --port, the robot's serial port (e.g. /dev/ttyUSB0)")
-        for option, value in (("--world", args.world), ("--mode", args.mode)):
-            if value is not None:
-                ap.error(f"{option} is the sim's option; with --camera there is no sim")
-    elif args.port is not None:
-        ap.error("--port is the real robot's serial port and goes with --camera; the sim makes its own")
-    if args.foxglove not in (None, FOXGLOVE_DEFAULT) and not (args.foxglove == -1 or 1 <= args.foxglove <= 65535):
-        ap.error(f"--foxglove PORT must be a TCP port 1..65535 or -1 (any free port), got {args.foxglove}")
+    problem = modes.check_options(args, declared)
+    if problem:
+        ap.error(problem)
     return args
 
 
@@ -141,8 +119,8 @@ def load_file(args) -> tuple[Path, dict]:
     return path, data
 
 
-def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dict]:
-    """The enabled node entries with their final parameters (placeholders for the port left in)."""
+def read_entries(data: dict, path: Path) -> list[dict]:
+    """The bringup file's node entries, checked, each with a copy of its parameters."""
     entries, names = [], set()
     for i, entry in enumerate(data["nodes"]):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
@@ -159,25 +137,38 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
             if not isinstance(entry.get(key, []), list):
                 raise BringupError(f"{path}: node {entry['name']!r}: {key} must be a list")
         entries.append(dict(entry, parameters=dict(entry.get("parameters") or {})))
+    return entries
+
+
+def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) -> tuple[list[dict], dict]:
+    """The enabled node entries with their final parameters (placeholders for the port left in).
+
+    The plain graph of the bringup file, changed by the modes given (gridnav_bringup.modes):
+    the entries they turn on and leave out, their parameters, their placeholders, their reshaping.
+    ``declared``: the modes there are (a test adds one).
+    """
+    entries = read_entries(data, path)
     by_name = {e["name"]: e for e in entries}
-    camera = getattr(args, "camera", None)
-    record = getattr(args, "record", None)
-    foxglove = getattr(args, "foxglove", None)
-    for name, option, wanted in ((CAMERA, "--camera", camera is not None), (VIZ, "--foxglove", foxglove is not None),
-                                 (RECORDER, "--record", record is not None)):
-        if wanted:
-            if name not in by_name:
-                raise BringupError(f"{option} needs a node named {name!r} in {path} (see config/{BRINGUP_FILE})")
-            by_name[name]["enabled"] = True
+    given = modes.combine(args, declared)
+    for name, flag in given.needs.items():
+        if name not in by_name:
+            raise BringupError(f"{flag} needs a node named {name!r} in {path} (see config/{BRINGUP_FILE})")
+    for name in given.enables:
+        by_name[name]["enabled"] = True
+    for name in given.replaced:
+        if name in by_name:
+            by_name[name]["enabled"] = False
+    for name, parameters in given.sets.items():
+        by_name[name]["parameters"].update(parameters)
     sim = by_name.get(SIM)
-    if camera is not None:   # the real robot: the camera takes the sim's place, the bridge the robot's port
-        if sim is not None:
-            sim["enabled"] = False
+    if SIM in given.replaced:   # no sim: a real robot, on its serial line, in real time unless told otherwise
         mode = "serial"
         scale = float(args.time_scale) if args.time_scale is not None else 1.0
     else:
         if sim is None or not sim.get("enabled", True):
-            raise BringupError(f"{path}: no node named {SIM!r}; bringup needs the sim (or --camera)")
+            instead = " or ".join(modes.leaving_out(SIM, declared))
+            raise BringupError(f"{path}: no node named {SIM!r}; bringup needs the sim" +
+                               (f" (or {instead})" if instead else ""))
         for key, value in (("mode", args.mode), ("world", args.world), ("time_scale", args.time_scale)):
             if value is not None:
                 sim["parameters"][key] = value
@@ -186,8 +177,6 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
         scale = float(sim["parameters"].get("time_scale", sim_defaults["time_scale"]))
     if not scale > 0:
         raise BringupError(f"the sim's time_scale must be positive, got {scale}")
-    if foxglove not in (None, FOXGLOVE_DEFAULT):
-        by_name[VIZ]["parameters"]["foxglove_port"] = int(foxglove)
     settings = {"mode": mode, "time_scale": scale,
                 "startup_timeout": float(data.get("startup_timeout", 30.0)),
                 "shutdown_timeout": float(data.get("shutdown_timeout", 10.0)),
@@ -199,12 +188,11 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
         raise BringupError(f"{path}: heartbeat_period ({beat:g} s) must be positive and shorter than "
                            f"heartbeat_timeout ({timeout:g} s)")
     chosen = [e for e in entries if e.get("enabled", True) and mode in e.get("modes", (mode,))]
-    values = {"{camera}": camera, "{record_dir}": None, "{serial_port}": getattr(args, "port", None)}
-    if camera is not None:
-        values["{camera}"] = check_camera(camera, cwd)
-        values["{serial_port}"] = check_port(args.port)
-    if record is not None:
-        values["{record_dir}"] = settings["record_dir"] = str(check_record_dir(record, cwd))
+    values = dict.fromkeys(given.fillers)   # a placeholder no given mode fills: None
+    for fill, value in given.fills:
+        values[fill.placeholder] = fill.check(value, cwd)
+        if fill.setting:
+            settings[fill.setting] = values[fill.placeholder]
     if any(v == "{policy}" for e in chosen for v in e["parameters"].values()):
         settings["policy"] = resolve_policy(args.policy or data.get("policy"), cwd)
     for e in chosen:
@@ -224,10 +212,9 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
                 value = str(settings["policy"])
             elif isinstance(value, str) and value in values:
                 if values[value] is None:
-                    if value == "{serial_port}":
+                    if value in modes.AT_START:
                         continue   # the sim's pseudo-terminal, known once the sim has opened it
-                    raise BringupError(f"node {e['name']!r}: {value} is filled in only with "
-                                       f"{'--camera' if value == '{camera}' else '--record'}")
+                    raise BringupError(f"node {e['name']!r}: {value} is filled in only with {given.fillers[value]}")
                 value = values[value]
             else:
                 continue
@@ -240,88 +227,9 @@ def plan_graph(args, data: dict, path: Path, cwd: Path) -> tuple[list[dict], dic
                          else [str(a) for a in e["command"]]) + arguments
         except supervise.SuperviseError as exc:
             raise BringupError(str(exc)) from None
-    if getattr(args, "compose", False):
-        chosen = compose(chosen, path)
+    for reshape in given.reshapes:   # --compose
+        chosen = reshape(chosen, path)
     return chosen, settings
-
-
-#: What --compose puts in one process: the frames' producer, their reader and the agent.
-COMPOSED = (SIM, CAMERA, "perception", "agent")
-
-
-def compose(chosen: list[dict], path) -> list[dict]:
-    """``chosen`` with the producer, perception and the agent merged into one container entry.
-
-    The entry keeps the producer's name (sim or camera), so what bringup does with that node
-    (the sim's serial port line, its episodes, stopping it after the bridge) holds for the
-    container; it takes over the agent's hold (``pause_service``, ``record_first``).
-    """
-    from gridnav_core.container import known_nodes
-
-    inside = [e for e in chosen if e["name"] in COMPOSED]
-    names = [e["name"] for e in inside]
-    if "perception" not in names or "agent" not in names or len(names) < 3:
-        raise BringupError(f"--compose needs the sim or the camera, perception and the agent; {path} starts "
-                           f"{', '.join(names) or 'none of them'}")
-    known = known_nodes()
-    for e in inside:
-        if e.get("executable") != e["name"] or e["name"] not in known or e.get("arguments"):
-            raise BringupError(f"--compose: node {e['name']!r} of {path} is not the installed {e['name']} node "
-                               "(a container starts installed nodes by name)")
-    try:
-        container = supervise.find_executable("container")
-    except supervise.SuperviseError as exc:
-        raise BringupError(str(exc)) from None
-    agent = next(e for e in inside if e["name"] == "agent")
-    merged = {"name": names[0], "argv": [container, *names], "parameters": {},
-              "sections": {e["name"]: dict(e["parameters"]) for e in inside},
-              **{k: agent[k] for k in ("pause_service", "record_first") if k in agent}}
-    first = chosen.index(inside[0])
-    return [*chosen[:first], merged, *(e for e in chosen[first:] if e["name"] not in COMPOSED)]
-
-
-def check_port(port: str) -> str:
-    """The robot's serial port, if it is there and may be opened (a user mistake otherwise)."""
-    path = Path(port)
-    if not path.exists():
-        raise BringupError(f"serial port {port} does not exist (is the robot's adapter plugged in? "
-                           "`ls /dev/serial/by-id/` lists them)")
-    if not os.access(path, os.R_OK | os.W_OK):
-        raise BringupError(f"no permission to open serial port {port} (is this user in group 'dialout'?)")
-    return port
-
-
-def check_camera(source: str, cwd: Path) -> str:
-    """The camera node's ``source`` for SOURCE, if it names a camera or file that is there (a URL is not checked)."""
-    from gridnav_perception.camera import DEVICE, FILE, SourceError, check_file, parse_source
-
-    try:
-        parsed = parse_source(source)
-        if parsed.kind == FILE and not Path(str(parsed.target)).expanduser().is_absolute():
-            source = str(cwd / Path(str(parsed.target)).expanduser())
-            parsed = parse_source(source)
-        check_file(parsed)
-    except SourceError as exc:
-        raise BringupError(f"--camera: {exc}") from None
-    if parsed.kind == DEVICE and sys.platform.startswith("linux"):
-        device = parsed.target if isinstance(parsed.target, str) else f"/dev/video{parsed.target}"
-        if not os.path.exists(device):
-            raise BringupError(f"camera {device} does not exist (unplugged? `ls /dev/video*` lists the cameras)")
-        if not os.access(device, os.R_OK | os.W_OK):
-            raise BringupError(f"no permission to open camera {device} (is this user in group 'video'?)")
-    return source
-
-
-def check_record_dir(folder: str, cwd: Path) -> Path:
-    """Where --record writes: a new folder (an existing empty one is taken, it is removed for the recorder)."""
-    path = Path(folder).expanduser()
-    path = path if path.is_absolute() else cwd / path
-    if path.exists() and not path.is_dir():
-        raise BringupError(f"--record {folder}: exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()):
-        raise BringupError(f"--record {folder}: the folder is not empty; give a new one (a bag is never "
-                           "recorded over another)")
-    return path
 
 
 def resolve_policy(given, cwd: Path) -> Path:
