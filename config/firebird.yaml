@@ -84,3 +84,8 @@
     # Seconds between two /diagnostics reports (port, connected, moves,
     # errors, last byte, emergency stop); 0 = none.
     diagnostics_period_s: 1.0
+
+    # Lifecycle (docs/firebird.md, "States"): true configures and activates the bridge
+    # at start, as `ros2 run` users expect; bringup gives false and drives the
+    # transitions itself (configure, activate; deactivate before the shutdown).
+    autostart: true

@@ -136,7 +136,8 @@ ACTION = Topic("action", "std_msgs/msg/UInt8", COMMANDS, "agent", "firebird_brid
 MOVE_DONE = Topic("move_done", "std_msgs/msg/UInt32", latched(), "firebird_bridge (sim in direct mode)", "agent",
                   "moves finished so far; 0 at start-up")
 FIREBIRD_STATUS = Topic("firebird/status", "std_msgs/msg/String", latched(), "firebird_bridge", "agent, people",
-                        "idle, moving, disconnected or estop (latched: stays estop until released)")
+                        "idle, moving, disconnected, estop (latched until released) or inactive (not active: "
+                        "unconfigured, inactive or finalized)")
 AGENT_EPISODE = Topic("agent/episode", "std_msgs/msg/String", EVENTS, "agent", "people, tools",
                       "one JSON object per episode the agent saw end")
 TRAINER_PROGRESS = Topic("trainer/progress", "std_msgs/msg/String", EVENTS, "trainer", "people, tools",
@@ -193,6 +194,26 @@ TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STAT
           OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS, LEARNER_STATUS)
 SERVICES = (RESET, ABORT_EPISODE, SET_LEARNING, AGENT_PAUSE, AGENT_ABORT, ESTOP, LEARNER_SET_LEARNING)
 
+# ------------------------------------------------------------------ managed (lifecycle) nodes
+#: The drivers that are lifecycle nodes (gridnav_core.managed): bringup drives their transitions.
+MANAGED_NODES = ("firebird_bridge", "camera")
+#: rclpy's lifecycle services of a managed node, each under the node's own name
+#: (``/firebird_bridge/change_state``): :func:`lifecycle_service` gives the full name.
+CHANGE_STATE = Service("change_state", "lifecycle_msgs/srv/ChangeState", "each managed node",
+                       "a transition: configure, activate, deactivate, cleanup, shutdown (by label or id)")
+GET_STATE = Service("get_state", "lifecycle_msgs/srv/GetState", "each managed node",
+                    "the state: unconfigured, inactive, active or finalized")
+GET_AVAILABLE_TRANSITIONS = Service("get_available_transitions", "lifecycle_msgs/srv/GetAvailableTransitions",
+                                    "each managed node", "the transitions that can be made from the state it is in")
+GET_AVAILABLE_STATES = Service("get_available_states", "lifecycle_msgs/srv/GetAvailableStates",
+                               "each managed node", "every state of the state machine")
+LIFECYCLE_SERVICES = (CHANGE_STATE, GET_STATE, GET_AVAILABLE_TRANSITIONS, GET_AVAILABLE_STATES)
+
+
+def lifecycle_service(service: Service, node: str, namespace: str = "") -> str:
+    """The full name of a managed node's lifecycle service: ``/robot1/firebird_bridge/change_state``."""
+    return absolute_name(f"{node.strip('/')}/{service.name}", namespace)
+
 
 # ------------------------------------------------------------------ the bridge's status values
 #: What ``firebird/status`` says, defined once: the bridge publishes them, the agent, the live
@@ -201,7 +222,11 @@ FIREBIRD_IDLE = "idle"                  # connected, no move under way
 FIREBIRD_MOVING = "moving"              # a move is being played
 FIREBIRD_DISCONNECTED = "disconnected"  # the serial port is missing or lost
 FIREBIRD_ESTOP = "estop"                # the emergency stop is engaged (latched until released)
-FIREBIRD_STATES = (FIREBIRD_IDLE, FIREBIRD_MOVING, FIREBIRD_DISCONNECTED, FIREBIRD_ESTOP)
+FIREBIRD_INACTIVE = "inactive"          # not active (unconfigured, inactive, finalized): actions refused
+FIREBIRD_STATES = (FIREBIRD_IDLE, FIREBIRD_MOVING, FIREBIRD_DISCONNECTED, FIREBIRD_ESTOP, FIREBIRD_INACTIVE)
+#: The states in which the bridge takes actions: leaving them for disconnected or inactive holds
+#: the agent until a person resumes it, as the emergency stop does.
+FIREBIRD_DRIVING = (FIREBIRD_IDLE, FIREBIRD_MOVING)
 
 #: An episode record's ``outcome`` (sim/episode, agent/episode) when a fault cut the episode off
 #: (a frozen or dead bridge): it is reported, never scored.
@@ -275,6 +300,10 @@ def markdown_table() -> str:
     lines += ["", "| service | type | server | what |", "|---|---|---|---|"]
     for s in SERVICES:
         lines.append(f"| `{s.name}` | {s.type} | {s.server} | {s.meaning} |")
+    lines += ["", f"| lifecycle service, under each managed node ({', '.join(MANAGED_NODES)}) | type | what |",
+              "|---|---|---|"]
+    for s in LIFECYCLE_SERVICES:
+        lines.append(f"| `<node>/{s.name}` | {s.type} | {s.meaning} |")
     return "\n".join(lines)
 
 

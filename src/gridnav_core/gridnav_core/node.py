@@ -404,13 +404,17 @@ def run(*factories: Callable[..., Any], args=None) -> int:
 
     Several factories build several nodes in this one process with one executor (a composed
     mode); each is called with ``context=``. A node may define ``close()`` for what must
-    happen on the way out (a robot's stop command); it runs before the node is destroyed. A
+    happen on the way out (a robot's stop command); it runs before the node is destroyed, in
+    whatever lifecycle state a managed node is in. A managed node with ``autostart`` is configured
+    and then activated before the spinning starts (:func:`gridnav_core.managed.start`). A
     node that does its own work between callbacks (the trainer) defines ``work()``: it is
     called in a loop, with callbacks served in between, until it returns False; its
     ``status`` (default 0) becomes the exit status.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from . import managed
 
     argv = list(sys.argv if args is None else args)
     try:
@@ -443,7 +447,9 @@ def run(*factories: Callable[..., Any], args=None) -> int:
         for make in factories:
             nodes.append(make(context=context))
             executor.add_node(nodes[-1])
-        start_heartbeat(nodes[0])
+        start_heartbeat(nodes[0])   # beats in every lifecycle state: it shows the process is alive
+        if any(managed.is_managed(n) for n in nodes):
+            managed.start(nodes)    # autostart: configure all, then activate all
         workers = [n for n in nodes if getattr(n, "work", None) is not None]
         if not workers:
             while context.ok() and not _STOP_REQUESTED.is_set():

@@ -1,8 +1,17 @@
 """firebird_bridge: absolute-heading actions in, Firebird V motor bytes out.
 
 Reads ``action`` (heading 0..7) and ``robot_pose``; publishes ``move_done``
-(moves completed) and ``firebird/status`` (idle, moving, disconnected, estop):
+(moves completed) and ``firebird/status`` (idle, moving, disconnected, estop, inactive):
 types and QoS in :mod:`gridnav_core.interfaces`, the table in docs/interfaces.md.
+
+A managed (lifecycle) node (:mod:`gridnav_core.managed`, docs/firebird.md "States"):
+configure checks the parameters and opens the port (a port that is not there yet is retried
+every ``reconnect_period``; a permission denied fails the configure, with the reason); activate
+takes actions from then on and sends nothing itself; deactivate drops the move under way, sends
+the stop byte and holds it (the watchdog repeats it); cleanup stops and closes the port. While
+it is not active the status says ``inactive`` and every action is refused. With ``autostart``
+(the default) it configures and activates itself at start; bringup starts it without and drives
+the transitions. The emergency stop, the status and the watchdog's stop work in every state.
 
 The emergency stop (``firebird/estop``) is latched: a stop byte at once, every action
 refused until released, and a release never moves the robot (the agent stays paused
@@ -25,11 +34,11 @@ import time
 
 from geometry_msgs.msg import Pose2D
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String, UInt32
 
 from gridnav_core import diagnostics, interfaces as ifc
-from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, log, publish_diagnostics, run, throttled
+from gridnav_core.managed import ManagedNode, TransitionError
+from gridnav_core.node import LogThrottle, declare_parameters, log, publish_diagnostics, run, throttled
 
 from . import motion, protocol
 from .link import SerialLink, SerialLinkError
@@ -63,42 +72,27 @@ DESCRIPTIONS = {
                                "displacement more than 90 deg from the heading driven on engages the emergency stop; "
                                "0: no check",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
+    "autostart": "configure and activate at start (a lifecycle node on its own); false: wait for a manager "
+                 "(bringup, `ros2 lifecycle set`)",
 }
 AIMS = ("heading", "cell_centre")
 #: Cells between two consecutive poses during one move beyond which the robot was picked up (or
 #: an episode set up anew): such a move's displacement says nothing about its heading.
 POSE_JUMP = 1.0
 
-IDLE, MOVING, DISCONNECTED, ESTOP = ifc.FIREBIRD_IDLE, ifc.FIREBIRD_MOVING, ifc.FIREBIRD_DISCONNECTED, ifc.FIREBIRD_ESTOP
+IDLE, MOVING, DISCONNECTED, ESTOP, INACTIVE = (ifc.FIREBIRD_IDLE, ifc.FIREBIRD_MOVING, ifc.FIREBIRD_DISCONNECTED,
+                                               ifc.FIREBIRD_ESTOP, ifc.FIREBIRD_INACTIVE)
 
 
-class FirebirdBridge(Node):
+class FirebirdBridge(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        p = declare_parameters(self, PARAMETER_FILE, DESCRIPTIONS)
-        try:
-            self.byte_map = protocol.ByteMap.from_parameters(vars(p))
-            self.calibration = motion.Calibration(
-                turn_time_per_45deg=p.turn_time_per_45deg, drive_time_per_cell=p.drive_time_per_cell,
-                pause_after_turn=p.pause_after_turn, min_turn_time=p.min_turn_time, time_quantum=TIME_QUANTUM)
-            self.tracker = motion.HeadingTracker(p.initial_heading)
-        except protocol.ProtocolError as exc:
-            raise ParameterError(f"{NODE_NAME}: {exc}") from None
-        for name in ("cmd_timeout", "reconnect_period", "pose_timeout"):
-            if not (math.isfinite(getattr(p, name)) and getattr(p, name) > 0):
-                raise ParameterError(f"{NODE_NAME}: {name} must be a positive number of seconds, got {getattr(p, name)}")
-        for name in ("resend_period", "heading_check_min_cells"):
-            if not (math.isfinite(getattr(p, name)) and getattr(p, name) >= 0):
-                raise ParameterError(f"{NODE_NAME}: {name} must be 0 (off) or a positive number, got {getattr(p, name)}")
-        if p.aim not in AIMS:
-            raise ParameterError(f"{NODE_NAME}: aim must be one of {AIMS}, got {p.aim!r}")
-        if p.baud <= 0:
-            raise ParameterError(f"{NODE_NAME}: baud must be positive, got {p.baud}")
-        if not p.port:
-            raise ParameterError(f"{NODE_NAME}: port must name a serial device, e.g. /dev/ttyUSB0")
-        self.params = p
-        self.link = SerialLink(p.port, p.baud)
+        # Declared now (the parameter services answer in every state), read and checked by configure.
+        self.params = declare_parameters(self, PARAMETER_FILE, DESCRIPTIONS)
+        self.autostart = self.params.autostart
+        self.link: SerialLink | None = None      # from configure to cleanup
         self.echo = protocol.EchoChecker()
+        self.byte_map: protocol.ByteMap | None = None
 
         self._pending: tuple[int, float] | None = None   # (action, arrival), stored by the callback
         self._pose: tuple[float, float, float, float] | None = None   # (theta, x, y, arrival)
@@ -110,34 +104,127 @@ class FirebirdBridge(Node):
         self.estop_reason = ""
         self._last_activity = time.monotonic()            # last action or last stop sent
         self.moves_done = 0
+        self._baseline_sent = False
         self._status = None
         self._closed = False
         self.estopped = False
+        self._timers: list = []
         self._refusals = LogThrottle(1.0)        # one line per kind of refused action per second
         self._line_noise = LogThrottle(5.0)
         self.errors = 0            # serial errors: failed opens and lost links (diagnostics)
         self.last_byte: bytes | None = None
 
+        # Plain publishers and the stop's service: the status and the emergency stop work in every state.
         self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
         self.pub_status = self.create_publisher(String, ifc.FIREBIRD_STATUS.name, ifc.FIREBIRD_STATUS.pub_qos())
         self.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name, self._on_action, ifc.ACTION.sub_qos())
         self.create_subscription(Pose2D, ifc.ROBOT_POSE.name, self._on_pose, ifc.ROBOT_POSE.sub_qos())
         self.create_service(ifc.ESTOP.srv_type, ifc.ESTOP.name, self._on_estop)
+        publish_diagnostics(self, self.params.diagnostics_period_s, self._report)
+        self._update_status()
 
+    # ------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        """Check the parameters, open the port (or wait for it: retried every reconnect_period)."""
+        p = self.params
+        try:
+            byte_map = protocol.ByteMap.from_parameters(vars(p))
+            self.calibration = motion.Calibration(
+                turn_time_per_45deg=p.turn_time_per_45deg, drive_time_per_cell=p.drive_time_per_cell,
+                pause_after_turn=p.pause_after_turn, min_turn_time=p.min_turn_time, time_quantum=TIME_QUANTUM)
+            self.tracker = motion.HeadingTracker(p.initial_heading)
+        except protocol.ProtocolError as exc:
+            raise TransitionError(str(exc)) from None
+        for name in ("cmd_timeout", "reconnect_period", "pose_timeout"):
+            if not (math.isfinite(getattr(p, name)) and getattr(p, name) > 0):
+                raise TransitionError(f"{name} must be a positive number of seconds, got {getattr(p, name)}")
+        for name in ("resend_period", "heading_check_min_cells"):
+            if not (math.isfinite(getattr(p, name)) and getattr(p, name) >= 0):
+                raise TransitionError(f"{name} must be 0 (off) or a positive number, got {getattr(p, name)}")
+        if p.aim not in AIMS:
+            raise TransitionError(f"aim must be one of {AIMS}, got {p.aim!r}")
+        if p.baud <= 0:
+            raise TransitionError(f"baud must be positive, got {p.baud}")
+        if not p.port:
+            raise TransitionError("port must name a serial device, e.g. /dev/ttyUSB0")
+        self.byte_map = byte_map
+        self.link = SerialLink(p.port, p.baud)
+        self.echo = protocol.EchoChecker()
+        self._closed = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._motion_timer = self.create_timer(1.0, self._on_motion_timer, clock=steady, autostart=False)
         tick = min(0.1, max(0.01, p.cmd_timeout / 4))
-        self.create_timer(tick, self._on_tick, clock=steady)
-        self._reconnect_timer = self.create_timer(p.reconnect_period, self._try_connect, clock=steady)
-        publish_diagnostics(self, p.diagnostics_period_s, self._report)
-
+        self._timers = [self._motion_timer, self.create_timer(tick, self._on_tick, clock=steady),
+                        self.create_timer(p.reconnect_period, self._try_connect, clock=steady)]
         self.get_logger().info(
             f"Firebird V bridge on {p.port} at {p.baud} baud; bytes {self._bytes_text()}; "
             f"{p.turn_time_per_45deg:g} s per 45 deg, {p.drive_time_per_cell:g} s per cell")
-        # The count starts at 0 and is latched, so an agent that starts later knows the baseline.
-        self.pub_done.publish(UInt32(data=self.moves_done))
-        self._set_status(DISCONNECTED)
-        self._try_connect()
+        problem = self._try_connect(configuring=True)
+        if problem is not None and problem.lasting:
+            self._release()
+            raise TransitionError(str(problem))
+        if problem is not None:
+            self.get_logger().info(f"configured; waiting for {p.port} ({problem}); retrying every "
+                                   f"{p.reconnect_period:g} s")
+        else:
+            self.get_logger().info(f"configured: connected to {p.port}; actions are refused until activated")
+        self._update_status()
+
+    def activate(self) -> None:
+        """Take actions from now on. Nothing is sent: the robot moves only when an action comes."""
+        self._pending = None
+        self._last_activity = time.monotonic()
+        if not self._baseline_sent:
+            # The count starts at 0 and is latched, so an agent that starts later knows the baseline;
+            # it comes once the bridge takes actions, so an agent acts no sooner.
+            self._baseline_sent = True
+            self.pub_done.publish(UInt32(data=self.moves_done))
+        self.get_logger().info("active: actions are taken" + (
+            "" if self.link.is_open else f" once {self.params.port} is there"))
+
+    def deactivate(self) -> None:
+        """Stop the robot and hold it stopped (the watchdog repeats the stop); actions are refused."""
+        aborted = self._abort_move()
+        sent = self.link.is_open and self._write(self.byte_map.stop)
+        self._last_activity = time.monotonic()
+        self.get_logger().info(
+            ("deactivated: stop sent to " + self.params.port if sent else
+             f"deactivated; not connected to {self.params.port}, no stop could be sent") +
+            (f"; move {self.moves_done + 1} aborted (not counted)" if aborted else "") +
+            "; actions refused until activated")
+
+    def cleanup(self) -> None:
+        self._release()
+        self.get_logger().info("cleaned up: port closed")
+
+    def shutdown(self) -> None:
+        self._release()
+        self.get_logger().info("shut down: port closed")
+
+    def transitioned(self) -> None:
+        self._update_status()
+
+    def _release(self) -> None:
+        """Stop the robot, close the port and drop the timers: back to what __init__ left."""
+        self._abort_move()
+        if self.link is not None and self.link.is_open:
+            self._write(self.byte_map.stop)
+        if self.link is not None:
+            self.link.close()
+        self.link = None
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+
+    def _abort_move(self) -> bool:
+        """Drop the move under way or waiting (not counted); True if there was one."""
+        aborted = self._run is not None or self._pending is not None
+        self._run = None
+        self._pending = None
+        self._drive_from = None
+        if self._timers:
+            self._motion_timer.cancel()
+        return aborted
 
     # ------------------------------------------------------------ callbacks
     def _on_action(self, msg) -> None:
@@ -150,6 +237,11 @@ class FirebirdBridge(Node):
         if self.estopped:
             throttled(self, self._refusals, "estop", f"refused action {action}: emergency stop engaged "
                       f"(release it with {ifc.ESTOP.name} false)", error=True)
+            return
+        if not self.active:
+            throttled(self, self._refusals, "inactive", f"refused action {action}: the bridge is not active "
+                      f"({self.lifecycle_state}; `ros2 lifecycle set {self.get_fully_qualified_name()} activate`)",
+                      error=True)
             return
         if self._run is not None or self._pending is not None:
             left = (self._run.end_time - now) if self._run is not None else 0.0
@@ -171,7 +263,7 @@ class FirebirdBridge(Node):
         else:
             self.estopped = False
             self.estop_reason = ""
-            self._set_status(IDLE if self.link.is_open else DISCONNECTED)
+            self._update_status()
             response.message = "emergency stop released; the robot stays still until the agent is resumed"
             self.get_logger().info(response.message)
         response.success = True
@@ -181,14 +273,13 @@ class FirebirdBridge(Node):
         """Stop now and refuse every action until released; the line logged (and answered)."""
         self.estopped = True
         self.estop_reason = reason
-        self._run = None
-        self._pending = None
-        self._drive_from = None
-        self._motion_timer.cancel()
-        sent = self.link.is_open and self._write(self.byte_map.stop)
-        self._set_status(ESTOP)
+        self._abort_move()
+        sent = self._connected() and self._write(self.byte_map.stop)
+        self._update_status()
+        unsent = (f"not connected to {self.params.port}" if self.link is not None else
+                  f"{self.lifecycle_state}: no port is open")
         message = (f"emergency stop ({reason}): stop sent; actions refused until released" if sent else
-                   f"emergency stop ({reason}) engaged; not connected to {self.params.port}, no stop could be sent")
+                   f"emergency stop ({reason}) engaged; {unsent}, no stop could be sent")
         self.get_logger().error(message)
         return message
 
@@ -236,7 +327,7 @@ class FirebirdBridge(Node):
         self._drive_from = ((self._pose[1], self._pose[2], plan.end_heading)
                             if fresh and plan.distance > 0 and self.params.heading_check_min_cells > 0 else None)
         self._move_poses = []
-        self._set_status(MOVING)
+        self._update_status()
         self.get_logger().info(
             f"move {self.moves_done + 1}: action {action} from heading {math.degrees(heading):.1f} deg ({source}): "
             + ", ".join(f"{self._name(s.byte)} {s.duration:.2f} s" for s in plan.segments))
@@ -246,7 +337,7 @@ class FirebirdBridge(Node):
         self._last_activity = now
         self.moves_done += 1
         self.pub_done.publish(UInt32(data=self.moves_done))
-        self._set_status(IDLE)
+        self._update_status()
         self._check_drive()
 
     def _check_drive(self) -> None:
@@ -272,7 +363,8 @@ class FirebirdBridge(Node):
         return self.tracker.heading, "dead reckoning"
 
     def _on_tick(self) -> None:
-        if not self.link.is_open:
+        """The echo and the watchdog, in every configured state: deactivated, the stop is held."""
+        if not self._connected():
             return
         now = time.monotonic()
         try:
@@ -296,24 +388,30 @@ class FirebirdBridge(Node):
             if now > self._run.end_time + self.params.cmd_timeout:
                 self.get_logger().error("watchdog: move overran its plan; stopping")
                 self._run = None
-                if self._write(self.byte_map.stop):
-                    self._set_status(IDLE)
+                self._write(self.byte_map.stop)
+                self._update_status()
         elif self._pending is None and now - self._last_activity >= self.params.cmd_timeout:
             self._write(self.byte_map.stop)
 
-    def _try_connect(self) -> None:
-        if self.link.is_open or self._closed:
-            return
+    def _try_connect(self, configuring: bool = False) -> SerialLinkError | None:
+        """Open the port if it is not (the reconnect timer, in every configured state); why it failed.
+
+        Configuring, a cause that a retry will not mend (a permission) fails the configure instead.
+        """
+        if self.link is None or self.link.is_open or self._closed:
+            return None
         try:
             self.link.open()
         except SerialLinkError as exc:
             self.errors += 1
-            self.get_logger().error(f"{exc}; retrying every {self.params.reconnect_period:g} s")
-            return
+            if not (configuring and exc.lasting):
+                self.get_logger().error(f"{exc}; retrying every {self.params.reconnect_period:g} s")
+            return exc
         self.echo.clear()
         self.get_logger().info(f"connected to {self.params.port} at {self.params.baud} baud")
-        if self._write(self.byte_map.stop):  # whatever the robot was doing, it starts from rest
-            self._set_status(IDLE)
+        self._write(self.byte_map.stop)  # whatever the robot was doing, it starts from rest
+        self._update_status()
+        return None
 
     # ------------------------------------------------------------- helpers
     def _schedule(self, delay: float) -> None:
@@ -337,30 +435,38 @@ class FirebirdBridge(Node):
         self.errors += 1
         self.link.close()
         aborted = f"; move {self.moves_done + 1} aborted (not counted)" if self._run is not None else ""
-        self._run = None
-        self._pending = None
-        self._motion_timer.cancel()
-        self._set_status(DISCONNECTED)
+        self._abort_move()
+        self._update_status()
         self.get_logger().error(f"{exc}{aborted}; disconnected, reconnecting every "
                                 f"{self.params.reconnect_period:g} s")
 
-    def _set_status(self, status: str) -> None:
-        if self.estopped and status != ESTOP:
-            return   # the emergency stop's state stays shown until it is released
+    def _connected(self) -> bool:
+        return self.link is not None and self.link.is_open
+
+    def _update_status(self) -> None:
+        """Publish firebird/status when it changed. The emergency stop's state stays shown until it is
+        released; then a bridge that is not active says so, whatever its port does."""
+        status = (ESTOP if self.estopped else INACTIVE if not self.active else
+                  DISCONNECTED if not self._connected() else MOVING if self._run is not None else IDLE)
         if status != self._status:
             self._status = status
             self.pub_status.publish(String(data=status))
 
     def _report(self) -> diagnostics.Status:
         p = self.params
-        values = {"port": p.port, "baud": p.baud, "connected": self.link.is_open, "status": self._status,
-                  "moves": self.moves_done, "errors": self.errors,
+        values = {"port": p.port, "baud": p.baud, "connected": self._connected(), "status": self._status,
+                  "lifecycle": self.lifecycle_state, "moves": self.moves_done, "errors": self.errors,
                   "last byte": "none" if self.last_byte is None else f"{self._name(self.last_byte)} {self.last_byte!r}",
                   "estop": self.estopped, "estop reason": self.estop_reason or "none"}
         if self.estopped:
             level, message = diagnostics.WARN, f"emergency stop engaged ({self.estop_reason}); actions refused"
+        elif self.link is None:
+            level, message = diagnostics.WARN, f"{self.lifecycle_state}: no port open" + (
+                f" (configure failed: {self.failure})" if self.failure else "")
         elif not self.link.is_open:
             level, message = diagnostics.ERROR, f"not connected to {p.port}"
+        elif not self.active:
+            level, message = diagnostics.WARN, f"{self.lifecycle_state}: actions refused"
         else:
             level, message = diagnostics.OK, self._status
         return diagnostics.status(self.get_name(), level, message, values, hardware_id=p.port)
@@ -376,6 +482,8 @@ class FirebirdBridge(Node):
         self._closed = True
         self._run = None
         self._pending = None
+        if self.link is None:
+            return
         if self.link.is_open:
             try:
                 self.link.write(self.byte_map.stop)

@@ -8,11 +8,24 @@ the process and never blocks for longer than ``write_timeout``.
 
 from __future__ import annotations
 
+import errno
+
 import serial
+
+#: Causes a retry does not mend: a person has to act (add the user to group dialout, name a tty).
+LASTING_ERRNOS = (errno.EACCES, errno.EPERM, errno.ENOTTY)
 
 
 class SerialLinkError(OSError):
-    """The serial link to the robot failed; the message names the port and the cause."""
+    """The serial link to the robot failed; the message names the port and the cause.
+
+    ``lasting``: a retry will not mend it (permission denied, not a serial device), unlike a port
+    that is not there yet, busy, or unplugged.
+    """
+
+    def __init__(self, message: str, lasting: bool = False):
+        super().__init__(message)
+        self.lasting = lasting
 
 
 class SerialLink:
@@ -46,7 +59,7 @@ class SerialLink:
         except (serial.SerialException, OSError, ValueError) as exc:
             self._serial = None
             raise SerialLinkError(f"cannot open serial port {self.port} at {self.baud} baud: "
-                                  f"{_reason(exc)}") from exc
+                                  f"{_reason(exc)}", lasting=_errno(exc) in LASTING_ERRNOS) from exc
         try:
             self._serial.reset_input_buffer()  # echoes left from a previous session are not ours
         except (serial.SerialException, OSError) as exc:
@@ -95,6 +108,11 @@ class SerialLink:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _errno(exc: BaseException) -> int | None:
+    inner = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+    return getattr(inner, "errno", None) if isinstance(inner, OSError) else None
 
 
 def _reason(exc: BaseException) -> str:
