@@ -44,7 +44,9 @@ heartbeat_timeout: 0.3
 # divided by --time-scale, with their defaults read from the node's own
 # parameter file, defaults_file), ros_args (false: a tool, not a node; no
 # parameter file), pause_service and record_first (see the agent), heartbeat (see
-# the bridge).
+# the bridge), lifecycle (true: a managed node named as the entry; bringup starts it with
+# autostart false, configures it once every node is started, then activates every one,
+# and deactivates it before the shutdown's SIGINT; a failed transition stops the graph).
 # Placeholders: "{policy}" (the policy file), "{serial_port}" (the sim's
 # pseudo-terminal, or --port), "{camera}" (--camera's SOURCE), "{record_dir}"
 # (--record's DIR). On shutdown everything but the sim and the recorder stops
@@ -65,6 +67,7 @@ nodes:
   - name: camera            # --camera SOURCE (the sim is not started then)
     executable: camera
     enabled: false
+    lifecycle: true         # a managed node: see lifecycle above
     parameters:
       source: "{camera}"
   - name: perception
@@ -83,6 +86,7 @@ nodes:
     executable: firebird_bridge
     modes: [serial]
     heartbeat: true         # watched by bringup: see heartbeat_timeout
+    lifecycle: true         # a managed node: see lifecycle above
     parameters:
       port: "{serial_port}" # the sim's pseudo-terminal, or --port
     time_scaled: [turn_time_per_45deg, drive_time_per_cell, pause_after_turn, min_turn_time]

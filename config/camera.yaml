@@ -46,3 +46,6 @@
     # Seconds between two /diagnostics reports (source, connected, fps,
     # reconnects); 0 = none.
     diagnostics_period_s: 1.0
+    # Lifecycle (docs/perception.md, "A real camera"): true configures and activates
+    # the camera at start; bringup gives false and drives the transitions itself.
+    autostart: true

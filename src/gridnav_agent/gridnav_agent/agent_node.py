@@ -9,7 +9,8 @@ Reads ``grid_state``, ``move_done`` (the robot's count of finished moves) and
 object per episode the agent saw end). The emergency stop is latched here too: when
 the bridge says ``estop`` the agent pauses itself, and after the release it stays
 paused until a person resumes it (``agent/pause`` false), so a release never moves
-the robot by itself. In train mode, ``agent/set_learning`` switches between
+the robot by itself; a bridge that was taking moves and is deactivated (``inactive``) or
+loses its port (``disconnected``) pauses it the same way (:mod:`gridnav_agent.bridge_hold`). In train mode, ``agent/set_learning`` switches between
 learning with exploration (true) and greedy testing without learning (false).
 In follow mode (a fleet, docs/fleet.md) the agent explores the same way but does not learn:
 it swaps in the newest weights of the fleet learner (``learner/weights`` in the namespace
@@ -38,6 +39,7 @@ from . import checkpoint, weights as wmsg
 from .fleet import Follower
 from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
+from .bridge_hold import HOLDING, BridgeHold
 from .devices import device_problem
 from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate, state_problem
 from .policy import check_serves, load_network, load_policy
@@ -103,7 +105,8 @@ class AgentNode(Node):
         self.tracker = EpisodeTracker(self.spec, charge_goal_move=charge)
         self._bad_states = plumbing.LogThrottle(5.0)   # one line per kind of bad state per 5 s
         self._bridge_status: str | None = None          # the latest firebird/status, stored by its callback
-        self._estop_held = False                        # the tick has paused the agent for an engaged stop
+        self._new_statuses: list[str] = []              # every one since the last tick, in order
+        self.hold = BridgeHold()                        # what the tick made of them (gridnav_agent.bridge_hold)
         self._state: np.ndarray | None = None
         self._state_time = -float("inf")
         self.action_pub = self.create_publisher(UInt8, ifc.ACTION.name, ifc.ACTION.pub_qos())
@@ -242,20 +245,23 @@ class AgentNode(Node):
 
     def _on_bridge_status(self, msg) -> None:
         self._bridge_status = msg.data
+        self._new_statuses.append(msg.data)
 
     def _on_tick(self) -> None:
         now = time.monotonic()
-        if self._bridge_status == ifc.FIREBIRD_ESTOP and not self._estop_held:
-            # Latched here too: the stop's release must not let the robot go by itself.
-            self._estop_held = True
-            self.paused = True
-            self.tracker.abandon_move()   # the bridge dropped the move under way; it will not report it
-            self.gate.abandon(now)
-            self.get_logger().warning("emergency stop engaged on firebird/status: paused; after its release the "
-                                      f"robot stays still until {ifc.AGENT_PAUSE.name} is set false")
-        elif self._bridge_status != ifc.FIREBIRD_ESTOP and self._estop_held:
-            self._estop_held = False
-            self.get_logger().info(f"emergency stop released; still paused until {ifc.AGENT_PAUSE.name} is set false")
+        statuses, self._new_statuses = self._new_statuses, []
+        for status in statuses:
+            # Latched here too: the stop's release, an activate or a port coming back must not let
+            # the robot go by itself.
+            reason = self.hold.observe(status)
+            if reason is not None:
+                self.paused = True
+                self.tracker.abandon_move()   # the bridge dropped the move under way; it will not report it
+                self.gate.abandon(now)
+                self.get_logger().warning(reason)
+        released = self.hold.released()
+        if released is not None:
+            self.get_logger().info(released)
         if self.gate.check_timeout(now):
             self.tracker.abandon_move()
             self.get_logger().warning(f"no /move_done within {self.p.move_timeout} s of the last action; "
@@ -306,8 +312,9 @@ class AgentNode(Node):
     def _maybe_act(self) -> None:
         now = time.monotonic()
         # Paused: pictures are left unread, so the first one after the release is scored and acted on.
-        # An engaged stop holds at once, before the tick has turned it into a pause.
-        if (self.paused or self._bridge_status == ifc.FIREBIRD_ESTOP or self._state is None
+        # A bridge that takes no move (an engaged stop, inactive, no port) holds at once, before the
+        # tick has turned it into a pause.
+        if (self.paused or self._bridge_status in HOLDING or self._state is None
                 or not self.gate.may_act(self._state_time, now)):
             return
         if self.follower is not None and not self.follower.ready:
@@ -380,8 +387,10 @@ class AgentNode(Node):
         level, message = diagnostics.OK, f"episode {self.tracker.episode}, {self.actions} actions"
         if self.follower is not None and not self.follower.ready:
             level, message = diagnostics.WARN, "waiting for the fleet learner's weights"
-        elif self._estop_held:
+        elif self.hold.latched == ifc.FIREBIRD_ESTOP:
             level, message = diagnostics.WARN, "paused: the emergency stop is engaged"
+        elif self.hold.latched is not None:
+            level, message = diagnostics.WARN, f"paused: the bridge is {self.hold.latched}"
         elif self.paused:
             level, message = diagnostics.WARN, "paused"
         return diagnostics.status(self.get_name(), level, message, values)

@@ -45,8 +45,10 @@ from pathlib import Path
 import yaml
 
 from gridnav_core import config, interfaces as ifc
+from gridnav_core.managed import FAILED_LINE, WAITING_LINE
 from gridnav_core.node import new_context, watch_lifeline
 
+from . import lifecycle
 from . import modes
 from . import safety
 from . import supervise
@@ -54,11 +56,12 @@ from .modes import RECORDER, SIM, BringupError
 
 BRINGUP_FILE = "bringup.yaml"
 BRIDGE = "firebird_bridge"   # the node that holds the robot's serial port
+DEACTIVATE_TIMEOUT = 3.0     # s a managed node gets to answer its deactivate on the way down
 PORT_LINE = re.compile(r"serial port: (\S+)")
 # What a recorder prints for each topic it subscribes to: ros2_lite, rosbag2.
 RECORDING_LINE = re.compile(r"\brecording (/\S+) \(|Subscribed to topic '(/[^']+)'")
 ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes", "enabled", "time_scaled",
-              "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat"}
+              "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat", "lifecycle"}
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
               "  then start bringup in the folder that holds runs/, or pass --policy PATH")
@@ -227,8 +230,13 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
                          else [str(a) for a in e["command"]]) + arguments
         except supervise.SuperviseError as exc:
             raise BringupError(str(exc)) from None
+    managed = {e["name"] for e in chosen if e.get("lifecycle")}
+    for name in managed:   # bringup drives their transitions (docs/bringup.md, "Managed nodes")
+        next(e for e in chosen if e["name"] == name)["parameters"]["autostart"] = False
     for reshape in given.reshapes:   # --compose
         chosen = reshape(chosen, path)
+    for e in chosen:   # the managed nodes each process holds (a container: its sections')
+        e["managed"] = [n for n in e.get("sections", {e["name"]: None}) if n in managed]
     return chosen, settings
 
 
@@ -256,6 +264,10 @@ class Child:
         self.port: str | None = None
         self.port_seen = threading.Event()
         self.recorded: set[str] = set()   # a recorder's topics, from its output
+        self.managed: list[str] = list(spec.get("managed", []))   # its lifecycle nodes, driven by bringup
+        self.refusals: dict[tuple[str, str], str] = {}   # (node, transition) -> the reason it logged
+        self.waiting: dict[str, str] = {}                # node -> the device it waits for, once configured
+        self.said = threading.Condition()
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
         ros_args = ["--ros-args", "--params-file", str(params_file), *ns] if params_file is not None else []
@@ -274,6 +286,14 @@ class Child:
             match = RECORDING_LINE.search(line)
             if match:
                 self.recorded.add(match.group(1) or match.group(2))
+        if self.managed:
+            failed, waiting = FAILED_LINE.search(line.rstrip("\n")), WAITING_LINE.search(line.rstrip("\n"))
+            with self.said:
+                if failed and failed.group("node") in self.managed:
+                    self.refusals[(failed.group("node"), failed.group("transition"))] = failed.group("reason")
+                if waiting and waiting.group("node") in self.managed:
+                    self.waiting[waiting.group("node")] = waiting.group("what")
+                self.said.notify_all()
         with self._lock:
             self._out.write(self._prefix + line)
             self._out.flush()
@@ -291,6 +311,14 @@ class Child:
 
     def interrupt(self) -> None:
         self.process.interrupt()
+
+    def reason(self, node: str, transition: str, timeout: float) -> str | None:
+        """The reason ``node`` logged for refusing ``transition``, waited for up to ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        with self.said:
+            while (node, transition) not in self.refusals and time.monotonic() < deadline:
+                self.said.wait(max(deadline - time.monotonic(), 0.0))
+            return self.refusals.get((node, transition))
 
     def finish_output(self) -> None:
         if self.heartbeat is not None:
@@ -406,6 +434,8 @@ class Bringup:
                 if not self._pause(spec, True, settings["startup_timeout"]):
                     return
                 held.append(spec)
+        if not self._bring_up_managed(settings["startup_timeout"]):
+            return
         for spec in held:
             recording = any(c.name == RECORDER for c in self.children)
             if recording and not self._wait_for_recording(spec, settings["startup_timeout"]):
@@ -417,6 +447,53 @@ class Bringup:
                 return
             self.say(f"{RECORDER} records {', '.join(self._record_first(spec))}: {spec['name']} goes on" if recording
                      else f"{spec['name']} goes on: its episodes are heard here")
+
+    # ------------------------------------------------------------- managed nodes
+    def _managed(self) -> list[tuple[Child, str]]:
+        return [(child, node) for child in self.children for node in child.managed]
+
+    def _change_state(self, child: Child, node: str, transition: str, timeout: float) -> str | None:
+        """Ask ``node`` (in ``child``) for ``transition``; None once made, else what went wrong, in words."""
+        def interrupted() -> str | None:
+            if self.stop_reason is not None and transition in ("configure", "activate"):
+                return "bringup is stopping"
+            if not child.alive():
+                return f"{child.name} exited with status {child.proc.returncode}"
+            if self._stall is not None:
+                return f"{self._stall[0].name} stopped answering"
+            return None
+        name = ifc.lifecycle_service(ifc.CHANGE_STATE, node, getattr(self.args, "namespace", ""))
+        try:
+            return lifecycle.change_state(self._ros[1], self._ros[2], name, transition, timeout, interrupted)
+        except lifecycle.Refused:
+            return child.reason(node, transition, lifecycle.REASON_WAIT) or lifecycle.NO_REASON
+
+    def _bring_up_managed(self, timeout: float) -> bool:
+        """Configure every managed node, then activate them all (False: one failed, said by node and transition)."""
+        managed = self._managed()
+        if not managed:
+            return True
+        for transition in ("configure", "activate"):
+            for child, node in managed:
+                problem = self._change_state(child, node, transition, timeout)
+                if problem is not None:
+                    if self.stop_reason is None:
+                        self._fail(f"{node}: {transition} failed: {problem}; stopping the graph")
+                    return False
+                if transition == "configure" and node in child.waiting:
+                    self.say(f"{node} is configured and waits for {child.waiting[node]}; it is activated all the "
+                             "same, and acts once that is there")
+        self.say(f"configured, then activated: {', '.join(node for _, node in managed)}")
+        return True
+
+    def _deactivate_managed(self, timeout: float) -> None:
+        """Before the SIGINTs: each managed node deactivated, the last started first (the bridge: its stop byte)."""
+        for child, node in reversed(self._managed()):
+            if not child.alive() or child.process.interrupted:
+                continue
+            problem = self._change_state(child, node, "deactivate", timeout)
+            if problem is not None:
+                self.say(f"{node}: deactivate failed: {problem}; going on with the shutdown")
 
     def _wait_for_episode_publisher(self, timeout: float) -> bool:
         """This node's episode subscription has matched the agent's publisher (False: said why)."""
@@ -692,6 +769,8 @@ class Bringup:
             self._handle_stall()   # a stall while the graph was still starting
         if self.stop_reason:
             self.say(f"stopping ({self.stop_reason})")
+        if not self._abort_wanted and self._ros is not None and self._signals < 2:
+            self._deactivate_managed(min(timeout, DEACTIVATE_TIMEOUT))
         if self._abort_wanted:
             # The robot first: the bridge's parting stop, at once; then the referee (the sim, or the
             # agent), still running, reports the episode the fault cut off as aborted.

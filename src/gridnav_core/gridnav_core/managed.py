@@ -149,6 +149,12 @@ class ManagedNode(LifecycleNode):
         return self._after(SUCCESS)       # rclpy: unconfigured
 
 
+def require(condition: bool, message: str) -> None:
+    """A check of configure: TransitionError ``message`` unless ``condition``."""
+    if not condition:
+        raise TransitionError(message)
+
+
 def is_managed(node) -> bool:
     return isinstance(node, ManagedNode)
 

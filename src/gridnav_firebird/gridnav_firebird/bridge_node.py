@@ -108,7 +108,7 @@ class FirebirdBridge(ManagedNode):
         self._status = None
         self._closed = False
         self.estopped = False
-        self._timers: list = []
+        self._device_timers: list = []
         self._refusals = LogThrottle(1.0)        # one line per kind of refused action per second
         self._line_noise = LogThrottle(5.0)
         self.errors = 0            # serial errors: failed opens and lost links (diagnostics)
@@ -154,7 +154,7 @@ class FirebirdBridge(ManagedNode):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._motion_timer = self.create_timer(1.0, self._on_motion_timer, clock=steady, autostart=False)
         tick = min(0.1, max(0.01, p.cmd_timeout / 4))
-        self._timers = [self._motion_timer, self.create_timer(tick, self._on_tick, clock=steady),
+        self._device_timers = [self._motion_timer, self.create_timer(tick, self._on_tick, clock=steady),
                         self.create_timer(p.reconnect_period, self._try_connect, clock=steady)]
         self.get_logger().info(
             f"Firebird V bridge on {p.port} at {p.baud} baud; bytes {self._bytes_text()}; "
@@ -212,9 +212,9 @@ class FirebirdBridge(ManagedNode):
         if self.link is not None:
             self.link.close()
         self.link = None
-        for timer in self._timers:
+        for timer in self._device_timers:
             self.destroy_timer(timer)
-        self._timers = []
+        self._device_timers = []
 
     def _abort_move(self) -> bool:
         """Drop the move under way or waiting (not counted); True if there was one."""
@@ -222,7 +222,7 @@ class FirebirdBridge(ManagedNode):
         self._run = None
         self._pending = None
         self._drive_from = None
-        if self._timers:
+        if self._device_timers:
             self._motion_timer.cancel()
         return aborted
 

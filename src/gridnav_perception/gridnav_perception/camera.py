@@ -14,6 +14,8 @@ The ``camera`` node (:mod:`gridnav_perception.camera_node`) is this module plus 
   ``read()`` (a V4L2 timeout is 10 s) or a stream that takes seconds to connect never stalls
   the node's executor, and each frame goes out the moment it is read: a timer would add up
   to a whole frame period of latency. ``opener`` is injectable, so tests drive it with fakes.
+  It can be held (:meth:`CameraReader.hold`): the source open, no frame read (a camera node
+  that is configured but not active).
 """
 
 from __future__ import annotations
@@ -94,6 +96,21 @@ def check_file(source: Source) -> None:
         raise SourceError(f"source {source.label} is not a file")
     if not os.access(path, os.R_OK):
         raise SourceError(f"source {source.label}: permission denied")
+
+
+def check_device(source: Source) -> str | None:
+    """For a V4L2 device: why it cannot be opened yet (it is not there: worth waiting for), or None.
+
+    SourceError when it is there but may not be opened (a permission: waiting will not mend it).
+    """
+    if source.kind != DEVICE or not sys.platform.startswith("linux"):
+        return None
+    path = source.target if isinstance(source.target, str) else f"/dev/video{source.target}"
+    if not os.path.exists(path):
+        return why_not_opened(source)
+    if not os.access(path, os.R_OK | os.W_OK):
+        raise SourceError(f"cannot open camera {source.label}: {why_not_opened(source)}")
+    return None
 
 
 def why_not_opened(source: Source) -> str:
@@ -337,6 +354,8 @@ class CameraReader:
         self._cap = capture        # opened beforehand (a file, checked at start-up)
         self._events: collections.deque[Event] = collections.deque(maxlen=100)
         self._stop = threading.Event()
+        self._held = False
+        self._changed = threading.Event()   # hold() and stop() wake a reader that waits held
         self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
         if capture is not None:
             self._say("info", self.link.opened(clock()))
@@ -349,12 +368,24 @@ class CameraReader:
     def connected(self) -> bool:
         return self.link.state == STREAMING
 
-    def start(self) -> None:
+    def start(self, held: bool = False) -> None:
+        """Start the thread; ``held``: open the source, but read no frame until :meth:`hold` (False)."""
+        self._held = held
         self._thread.start()
+
+    def hold(self, held: bool) -> None:
+        """Stop reading frames (True: the source stays open, or keeps being opened) or read again."""
+        self._held = held
+        self._changed.set()
+
+    @property
+    def held(self) -> bool:
+        return self._held
 
     def stop(self, timeout: float = 2.0) -> bool:
         """Stop the thread; True if it ended within ``timeout`` (a read stuck in a driver may not)."""
         self._stop.set()
+        self._changed.set()
         if self._thread.is_alive():
             self._thread.join(timeout)
         if self._thread.is_alive():
@@ -392,6 +423,12 @@ class CameraReader:
                 return
             self._cap, self._since_open = cap, 0
             self._say("info", link.opened(self.clock()))
+            return
+        if self._held:
+            # Held (a camera node that is not active): open, but nothing read. A file does not
+            # play on meanwhile, and the pacer starts its slots anew from the first frame after.
+            self._changed.wait()
+            self._changed.clear()
             return
         if self.source.kind == FILE and not self.pacer.due(now):
             self._stop.wait(self.pacer.wait(now))   # a file is read no faster than it is published

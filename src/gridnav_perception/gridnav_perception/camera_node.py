@@ -11,7 +11,14 @@ Publishes ``camera/image_raw`` (``bgr8``, what perception reads) and
 :mod:`gridnav_perception.camera`, which reads the source on a thread of its
 own and stores each frame; a guard condition wakes the executor, which
 publishes it at once (a timer would add up to a frame period of latency), so
-every publish and log line comes from the executor's thread. Composed with
+every publish and log line comes from the executor's thread.
+
+A managed (lifecycle) node (:mod:`gridnav_core.managed`): configure checks the parameters and
+opens the source (a file at once, one that will not play is a failed configure; a camera or
+stream on the reader's thread, retried while it is not there), reading no frame; activate
+publishes (managed publishers), deactivate holds the reader (nothing read or published, the
+source open), cleanup closes it. ``autostart`` (the default) configures and activates it at
+start; bringup starts it without and drives the transitions. Composed with
 perception in one process (``ros2 run gridnav_core container camera
 perception``), frames are handed over as arrays (:mod:`gridnav_core.composition`).
 """
@@ -24,14 +31,14 @@ import threading
 
 import cv2
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from gridnav_core import composition, diagnostics, image, interfaces as ifc
-from gridnav_core.node import ParameterError, declare_parameters, log, publish_diagnostics, require, run
+from gridnav_core.managed import ManagedNode, TransitionError, require
+from gridnav_core.node import declare_parameters, log, publish_diagnostics, run
 
-from .camera import (ENDED, FILE, STREAMING, CameraReader, CaptureSettings, camera_info_fields, check_file,
-                     open_capture, parse_source, why_not_opened)
+from .camera import (ENDED, FILE, STREAMING, CameraReader, CaptureSettings, camera_info_fields, check_device,
+                     check_file, open_capture, parse_source, why_not_opened)
 
 NODE_NAME = "camera"
 PARAMETERS_FILE = "camera.yaml"
@@ -49,61 +56,108 @@ DESCRIPTIONS = {
     "camera_matrix": "camera matrix K, row-major fx 0 cx 0 fy cy 0 0 1; all zeros: uncalibrated",
     "distortion": "distortion coefficients: 5 (plumb_bob) or 8 (rational_polynomial)",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
+    "autostart": "configure and activate at start (a lifecycle node on its own); false: wait for a manager "
+                 "(bringup, `ros2 lifecycle set`)",
 }
 EVENTS_PERIOD = 0.1   # s: how often the reader's lines are logged
 
 
-class CameraNode(Node):
+class CameraNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        p = declare_parameters(self, PARAMETERS_FILE, DESCRIPTIONS)
+        # Declared now (the parameter services answer in every state), read and checked by configure.
+        self.params = declare_parameters(self, PARAMETERS_FILE, DESCRIPTIONS)
+        self.autostart = self.params.autostart
+        # Managed publishers: nothing goes out while the node is not active.
+        self.pub_image = self.create_lifecycle_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
+        self.pub_info = self.create_lifecycle_publisher(CameraInfo, ifc.CAMERA_INFO.name, ifc.CAMERA_INFO.pub_qos())
+        self.image_topic = self.pub_image.topic_name
+        self._withdraw = None                                 # the composition offer, from configure to cleanup
+        self._lock = threading.Lock()
+        self._newest = None                                   # the reader's newest frame, not yet published
+        self._wake = self.create_guard_condition(self._on_frame)
+        self.consumer_errors = 0
+        self.published = 0
+        self.source = None
+        self.reader: CameraReader | None = None               # from configure to cleanup
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(EVENTS_PERIOD, self._log_events, clock=steady)
+        self._fps = diagnostics.RateMeter()
+        publish_diagnostics(self, self.params.diagnostics_period_s, self._report)
+
+    # ------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        """Check the parameters and open the source: a file now (one that will not play is an error),
+        a camera or stream on the reader's thread, retried while it is not there; no frame is read yet."""
+        p = self.params
         for name in ("rate_hz", "retry_period_s", "log_repeat_s"):
             value = getattr(p, name)
-            require(math.isfinite(value) and value > 0, NODE_NAME, f"{name} must be a positive number, got {value}")
-        require(p.width >= 0 and p.height >= 0, NODE_NAME,
+            require(math.isfinite(value) and value > 0, f"{name} must be a positive number, got {value}")
+        require(p.width >= 0 and p.height >= 0,
                 f"width and height must be 0 (as the source gives them) or positive, got {p.width}x{p.height}")
-        require(len(p.fourcc) in (0, 4) and p.fourcc.isascii(), NODE_NAME,
+        require(len(p.fourcc) in (0, 4) and p.fourcc.isascii(),
                 f"fourcc must be four characters (MJPG, YUYV) or '', got {p.fourcc!r}")
-        require(bool(p.frame_id), NODE_NAME, "frame_id must not be empty")
+        require(bool(p.frame_id), "frame_id must not be empty")
         # OpenCV's and FFmpeg's own warnings would repeat each failed attempt in their words;
         # the node says what went wrong once, in its own.
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         cv2.setNumThreads(1)
         try:
-            self.source = parse_source(p.source)
-            check_file(self.source)
+            source = parse_source(p.source)
+            check_file(source)
+            missing = check_device(source)
             self.calibration = camera_info_fields(p.camera_matrix, p.distortion)
-        except ValueError as exc:   # SourceError, a malformed matrix: the user's, exit 2
-            raise ParameterError(f"{NODE_NAME}: {exc}") from None
+        except ValueError as exc:   # SourceError, a malformed matrix: the user's
+            raise TransitionError(str(exc)) from None
         settings = CaptureSettings(rate_hz=p.rate_hz, width=p.width, height=p.height, loop=p.loop,
                                    retry_period_s=p.retry_period_s, remind_s=p.log_repeat_s, fourcc=p.fourcc)
         capture = None
-        if self.source.kind == FILE:   # a file that is there but unreadable will not become readable: exit 2
-            capture = open_capture(self.source, settings)
+        if source.kind == FILE:   # a file that is there but unreadable will not become readable
+            capture = open_capture(source, settings)
             if capture is None:
-                raise ParameterError(f"{NODE_NAME}: cannot open {self.source.label}: {why_not_opened(self.source)}")
-        self.params = p
-        self.pub_image = self.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
-        self.pub_info = self.create_publisher(CameraInfo, ifc.CAMERA_INFO.name, ifc.CAMERA_INFO.pub_qos())
-        self.image_topic = self.pub_image.topic_name
+                raise TransitionError(f"cannot open {source.label}: {why_not_opened(source)}")
+        self.source = source
         self._withdraw = composition.offer(self.image_topic)
-        self._lock = threading.Lock()
-        self._newest = None                                   # the reader's newest frame, not yet published
-        self._wake = self.create_guard_condition(self._on_frame)
-        self.consumer_errors = 0
-        self.published = 0
-        self.reader = CameraReader(self.source, settings, self._store, capture=capture)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(EVENTS_PERIOD, self._log_events, clock=steady)
-        self._fps = diagnostics.RateMeter()
-        publish_diagnostics(self, p.diagnostics_period_s, self._report)
+        self.reader = CameraReader(source, settings, self._store, capture=capture)
         size = f"{p.width or '?'}x{p.height or '?'}" if p.width or p.height else "size as the source gives it"
         self.get_logger().info(
-            f"camera: {self.source.kind} {self.source.label} -> {self.pub_image.topic_name}, "
+            f"camera: {source.kind} {source.label} -> {self.pub_image.topic_name}, "
             f"{self.pub_info.topic_name} (bgr8, {size}, up to {p.rate_hz:g} Hz, frame {p.frame_id!r}"
             f"{', uncalibrated' if not any(self.calibration.k) else ''})")
-        self.reader.start()
+        self.reader.start(held=True)
+        if missing:
+            self.get_logger().info(f"configured; waiting for {source.label} ({missing}); retrying every "
+                                   f"{p.retry_period_s:g} s")
+
+    def activate(self) -> None:
+        self.reader.hold(False)
+
+    def deactivate(self) -> None:
+        self.reader.hold(True)
+        with self._lock:
+            self._newest = None   # read before the deactivate: not published after it
+
+    def cleanup(self) -> None:
+        self._release()
+
+    def shutdown(self) -> None:
+        self._release()
+
+    def _release(self) -> None:
+        """Stop reading, close the source and withdraw the composition offer (back to unconfigured)."""
+        if self.reader is not None:
+            reader, self.reader = self.reader, None
+            stopped = reader.stop(timeout=2.0)
+            for event in reader.take_events():   # the context may be shut down: log() still prints
+                log(self, event.text, error=event.level == "error")
+            if not stopped:
+                log(self, f"{self.source.label} did not return from a read within 2 s; leaving it", error=True)
+        with self._lock:
+            self._newest = None
+        if self._withdraw is not None:
+            self._withdraw()
+            self._withdraw = None
 
     # ------------------------------------------------------------ frames
     def _store(self, frame) -> None:
@@ -115,7 +169,7 @@ class CameraNode(Node):
     def _on_frame(self) -> None:
         with self._lock:
             frame, self._newest = self._newest, None
-        if frame is None:
+        if frame is None or not self.active:
             return
         p, cal = self.params, self.calibration
         now = self.get_clock().now()
@@ -138,6 +192,8 @@ class CameraNode(Node):
 
     # ------------------------------------------------------------ timers
     def _log_events(self) -> None:
+        if self.reader is None:
+            return
         logger = self.get_logger()
         for event in self.reader.take_events():
             # One call site per severity: rclpy refuses a site that changes its severity.
@@ -149,16 +205,24 @@ class CameraNode(Node):
                 logger.info(event.text)
 
     def _report(self) -> diagnostics.Status:
+        if self.reader is None:
+            label = self.params.source
+            message = f"{self.lifecycle_state}" + (f" (configure failed: {self.failure})" if self.failure else "")
+            return diagnostics.status(self.get_name(), diagnostics.WARN, message,
+                                      {"source": label, "lifecycle": self.lifecycle_state, "frames": self.published},
+                                      hardware_id=label)
         r, link = self.reader, self.reader.link
         values = {"source": self.source.label, "kind": self.source.kind, "connected": r.connected,
                   "state": r.state, "fps": self._fps.rate(self.published), "frames": self.published,
                   "frames read": r.frames_read,
                   "frame size": "x".join(map(str, r.frame_size)) if r.frame_size else "none",
-                  "rate_hz": self.params.rate_hz, "reconnects": link.reconnects,
+                  "rate_hz": self.params.rate_hz, "reconnects": link.reconnects, "lifecycle": self.lifecycle_state,
                   "failed attempts": link.failed_attempts}
         if self.source.kind == FILE:
             values["loops"] = r.loops
-        if r.state == STREAMING:
+        if r.state == STREAMING and not self.active:
+            level, message = diagnostics.WARN, f"{self.lifecycle_state}: the source is open, nothing is published"
+        elif r.state == STREAMING:
             level, message = diagnostics.OK, "streaming"
         elif r.state == ENDED:
             level, message = diagnostics.WARN, "the file has ended; nothing more is published"
@@ -170,16 +234,11 @@ class CameraNode(Node):
         return diagnostics.status(self.get_name(), level, message, values, hardware_id=self.source.label)
 
     def close(self) -> None:
-        """Stop reading (gridnav_core.node.run calls this before destroy_node)."""
-        stopped = self.reader.stop(timeout=2.0)
-        for event in self.reader.take_events():   # the context may be shut down: log() still prints
-            log(self, event.text, error=event.level == "error")
-        if not stopped:
-            log(self, f"{self.source.label} did not return from a read within 2 s; leaving it", error=True)
-
+        """Stop reading, in whatever state (gridnav_core.node.run calls this before destroy_node)."""
+        self._release()
 
     def destroy_node(self):
-        self._withdraw()
+        self._release()
         return super().destroy_node()
 
 
