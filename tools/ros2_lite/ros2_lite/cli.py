@@ -1,7 +1,8 @@
 """``ros2``: a few verbs of the ROS 2 command line, for machines without ros2cli.
 
 Supported: ``ros2 run``, ``ros2 topic list|echo|hz``, ``ros2 node list``,
-``ros2 bag record|play|info``, ``ros2 service call|list``, ``ros2 param list|get|set|dump``.
+``ros2 bag record|play|info``, ``ros2 service call|list``, ``ros2 param list|get|set|dump``,
+``ros2 lifecycle nodes|list|get|set``.
 
 It never stands in front of a real ROS 2 install: before anything else,
 :func:`find_real_ros2` looks for another ``ros2`` executable on ``PATH``
@@ -20,7 +21,7 @@ import sys
 
 from ros2_lite.errors import CliError
 
-VERBS = ("run", "topic", "node", "bag", "service", "param")
+VERBS = ("run", "topic", "node", "bag", "service", "param", "lifecycle")
 MARKER = b"ros2_lite"          # in every wrapper script pip writes for this shim
 _DEFERRED = "_ROS2_LITE_DEFERRED"  # set on the way to a real ros2, so two shims never bounce
 
@@ -42,6 +43,10 @@ A minimal ros2 (ros2_lite); the real ros2cli is not installed here.
   ros2 param get NODE NAME
   ros2 param set NODE NAME VALUE
   ros2 param dump NODE
+  ros2 lifecycle nodes [-c]
+  ros2 lifecycle list NODE [-a]
+  ros2 lifecycle get [NODE]
+  ros2 lifecycle set NODE TRANSITION          (configure, activate, deactivate, cleanup, shutdown)
 Each takes -h. Install ros2cli (ROS 2 Jazzy) for everything else; this
 command then defers to it.
 """
@@ -108,6 +113,9 @@ def dispatch(argv: list[str]) -> int:
     if verb == "param":
         from ros2_lite import param
         return param.main(rest)
+    if verb == "lifecycle":
+        from ros2_lite import lifecycle
+        return lifecycle.main(rest)
     kind = "option" if verb.startswith("-") else "verb"
     raise CliError(f"{kind} '{verb}' is not supported by this minimal ros2 (ros2_lite); supported verbs: "
                    f"{', '.join(VERBS)} (see ros2 -h). Install ros2cli for the others.", usage=True)
