@@ -8,7 +8,8 @@ supervision module bringup uses (:mod:`gridnav_bringup.supervise`):
   (91..101 are left to gridnav's experiment tools, e.g. ``transfer``).
 - :class:`NodeProcess` starts a node's installed executable (what ``ros2 run``
   would start), logs its output to a file, and on :meth:`NodeProcess.stop`
-  sends SIGINT and asserts a clean exit within a deadline.
+  sends SIGINT and asserts a clean exit within a deadline; ``heartbeat_period`` hands it
+  a heartbeat pipe as bringup does (``supervise.HeartbeatWatch`` reads it).
 - :class:`Probe` is a node of the test itself, in its own rclpy context, spun
   in a thread; it records topics and waits on them with deadlines.
 """
@@ -71,7 +72,8 @@ class NodeProcess:
     """One node (or any gridnav executable) as a subprocess on a test domain."""
 
     def __init__(self, exe: str, *args: str, domain_id: int, params: dict[str, Any] | None = None,
-                 env: dict[str, str] | None = None, cwd: str | os.PathLike | None = None):
+                 env: dict[str, str] | None = None, cwd: str | os.PathLike | None = None,
+                 heartbeat_period: float | None = None):
         argv = [executable(exe), *args]
         if params:
             argv += ["--ros-args"] + [x for k, v in params.items() for x in ("-p", f"{k}:={_param(v)}")]
@@ -80,7 +82,7 @@ class NodeProcess:
         log = tempfile.NamedTemporaryFile(prefix=f"{exe}-", suffix=".log", delete=False)
         log.close()
         self.process = supervise.Process(argv, name=exe, env=ros_env(domain_id, **(env or {})), cwd=cwd,
-                                         log_path=log.name)
+                                         log_path=log.name, heartbeat_period=heartbeat_period)
         self.proc = self.process.proc
 
     def output(self) -> str:

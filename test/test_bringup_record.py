@@ -243,8 +243,10 @@ def test_a_recorded_session_replays_into_perception_and_the_agent(policy, tmp_pa
     assert len(moves) >= 4 and [n for n, _ in moves] == list(range(1, len(moves) + 1))
     assert actions == [a for _, a in moves]       # every action the agent sent, which the bridge played
     # Each move finished is counted on /move_done; a move under way when bringup stopped the graph
-    # is not (the bridge's last status then says "moving").
-    cut_short = recorded["/firebird/status"][-1][1].data == "moving"
+    # is not (the bridge's last status then says "moving", or "moving" then "inactive": bringup
+    # deactivates the bridge, which drops the move, before its SIGINT).
+    statuses = [m.data for _, m in recorded["/firebird/status"]]
+    cut_short = statuses[-1] == "moving" or statuses[-2:] == ["moving", "inactive"]
     assert [m.data for _, m in recorded["/move_done"]] == list(range(len(moves) + 1 - cut_short))
     sim_episodes = [(int(n), o, int(k)) for n, o, k in re.findall(r"\[sim\].*episode (\d+): (\w+) after (\d+) moves",
                                                                   text)]

@@ -17,6 +17,9 @@ from geometry_msgs.msg import Pose2D
 from std_msgs.msg import String, UInt8, UInt32
 from std_srvs.srv import SetBool
 
+from lifecycle_msgs.msg import Transition
+
+from gridnav_bringup import safety, supervise
 from gridnav_core import interfaces as ifc
 from gridnav_firebird.emulator import FirmwareEmulator, RecordingFirmware
 from launch_harness import NodeProcess
@@ -425,3 +428,156 @@ def test_a_drive_that_went_the_other_way_engages_the_emergency_stop(robot, probe
         finally:
             stop.set()
             thread.join(2)
+
+
+# ---------------------------------------------------------------------- the lifecycle
+MOTION = ("forward", "back", "left", "right")
+
+
+def change(probe, transition, node="firebird_bridge"):
+    """Ask ``node`` for a lifecycle transition over its change_state service; whether it was made."""
+    request = ifc.CHANGE_STATE.srv_type.Request(transition=Transition(label=transition))
+    return probe.call(ifc.CHANGE_STATE.srv_type, ifc.lifecycle_service(ifc.CHANGE_STATE, node), request,
+                      timeout=15).success
+
+
+def lifecycle_state(probe, node="firebird_bridge"):
+    return probe.call(ifc.GET_STATE.srv_type, ifc.lifecycle_service(ifc.GET_STATE, node)).current_state.label
+
+
+def stops(log):
+    return sum(1 for _, c in log if c == "stop")
+
+
+def beating(watch, timeout=10.0):
+    """The heartbeat goes on: a few more beats come (the process is alive, whatever its state)."""
+    start, deadline = watch.beats, time.monotonic() + timeout
+    while watch.beats < start + 3:
+        assert watch.stalled is None and time.monotonic() < deadline, f"no heartbeat: {watch.beats - start} beats"
+        time.sleep(0.02)
+
+
+def test_each_transition_of_the_bridge_with_its_stops_and_heartbeat_in_every_state(robot, probe, domain_id):
+    """autostart false, as bringup starts it: unconfigured (no port open), configure (port open, the
+    robot stopped and held), activate (actions taken, nothing sent by itself), deactivate in the middle
+    of a drive (the stop byte at once, held), activate again, cleanup, configure, shutdown. In every
+    state the status says what it is, the emergency stop and bringup's outside stop (the stop byte
+    written to the port without the bridge) work, and the heartbeat beats."""
+    with NodeProcess("firebird_bridge", domain_id=domain_id, heartbeat_period=0.05,
+                     params=params(robot.path, autostart=False, drive_time_per_cell=3.0, cmd_timeout=0.4)) as bridge:
+        # A generous timeout: this test checks the beats go on, not how regular they are on a loaded machine.
+        watch = supervise.HeartbeatWatch(bridge.process, 5.0, lambda gap: None)
+        try:
+            done, action, _ = ros_setup(probe)
+
+            def outside_stop():
+                t = time.monotonic()
+                assert safety.send_stop({"port": robot.path}) == (robot.path, None)
+                robot.wait(lambda log: stops(log) >= 1, timeout=5, since=t)
+
+            # Unconfigured: no port open, every action refused; the emergency stop still latches.
+            probe.wait_for("/firebird/status", lambda m: m.data == "inactive", timeout=15)
+            assert lifecycle_state(probe) == "unconfigured"
+            action.publish(UInt8(data=N))
+            bridge.wait_for_output(r"refused action 0: the bridge is not active \(unconfigured; `ros2 lifecycle set "
+                                   r"/firebird_bridge activate`\)")
+            reply = probe.call(ifc.ESTOP, request=SetBool.Request(data=True))
+            assert reply.success and "engaged; unconfigured: no port is open" in reply.message, reply.message
+            probe.wait_for("/firebird/status", lambda m: m.data == "estop")
+            t0 = time.monotonic()
+            probe.call(ifc.ESTOP, request=SetBool.Request(data=False))
+            probe.wait_for("/firebird/status", lambda m: m.data == "inactive", since=t0)
+            assert robot.log() == []           # nothing has opened the port
+            outside_stop()
+            beating(watch)
+
+            # Configure: the port opens with a stop; still inactive, and the watchdog holds the robot stopped.
+            t0 = time.monotonic()
+            assert change(probe, "configure") and lifecycle_state(probe) == "inactive"
+            robot.wait(lambda log: stops(log) >= 2, timeout=5, since=t0)    # the opening stop, then the watchdog's
+            action.publish(UInt8(data=N))
+            bridge.wait_for_output(r"refused action 0: the bridge is not active \(inactive")
+            bridge.wait_for_output(r"configured: connected to \S+; actions are refused until activated")
+            outside_stop()                     # the bridge holds the port with its lock; bringup's stop gets through
+            assert not motions(robot.log(t0))
+            beating(watch)
+
+            # Activate: the move count's baseline; nothing is sent but the watchdog's stops until an action comes.
+            t0 = time.monotonic()
+            assert change(probe, "activate") and lifecycle_state(probe) == "active"
+            probe.wait_for("/firebird/status", lambda m: m.data == "idle", since=t0)
+            assert probe.wait_for("/move_done").data == 0
+            robot.wait(lambda log: stops(log) >= 2, timeout=5, since=t0)
+            assert not motions(robot.log(t0))
+            outside_stop()
+            beating(watch)
+
+            # Deactivate in the middle of a 3 s drive: the stop byte at once, and held.
+            t0 = time.monotonic()
+            action.publish(UInt8(data=N))
+            robot.wait(lambda log: "forward" in [c for _, c in log], timeout=5, since=t0)
+            probe.wait_for("/firebird/status", lambda m: m.data == "moving", since=t0)
+            t_stop = time.monotonic()
+            assert change(probe, "deactivate")
+            first = robot.wait(lambda log: stops(log) >= 1, timeout=5, since=t_stop)[0]
+            assert first[1] == "stop" and first[0] - t_stop < 1.5, first   # now, not at the drive's end
+            probe.wait_for("/firebird/status", lambda m: m.data == "inactive", since=t_stop)
+            bridge.wait_for_output(r"deactivated: stop sent to \S+; move 1 aborted \(not counted\); actions refused")
+            robot.wait(lambda log: stops(log) >= 3, timeout=5, since=t_stop)   # the watchdog repeats it
+            assert not motions(robot.log(t_stop + 0.01))
+            action.publish(UInt8(data=E))
+            bridge.wait_for_output(r"refused action 2: the bridge is not active \(inactive")
+            beating(watch)
+
+            # Activate again: still nothing moves by itself (the agent's side of it: test_agent_node).
+            t0 = time.monotonic()
+            assert change(probe, "activate")
+            probe.wait_for("/firebird/status", lambda m: m.data == "idle", since=t0)
+            robot.wait(lambda log: stops(log) >= 2, timeout=5, since=t0)
+            assert not motions(robot.log(t0))
+            assert [m.data for m in probe.messages("/move_done")] == [0]   # the move cut short is not counted
+
+            # Deactivate, cleanup: the port is closed (and back to unconfigured); configure opens it again.
+            assert change(probe, "deactivate") and change(probe, "cleanup")
+            assert lifecycle_state(probe) == "unconfigured"
+            bridge.wait_for_output(r"cleaned up: port closed")
+            outside_stop()
+            beating(watch)
+            t0 = time.monotonic()
+            assert change(probe, "configure")
+            robot.wait(lambda log: stops(log) >= 1, timeout=5, since=t0)
+            assert not change(probe, "configure")           # not a transition of inactive: refused
+
+            # Shutdown: finalized, the port closed; the process lives on (and beats) until it is stopped.
+            assert change(probe, "shutdown") and lifecycle_state(probe) == "finalized"
+            bridge.wait_for_output(r"shut down: port closed")
+            beating(watch)
+            statuses = [m.data for m in probe.messages("/firebird/status")]
+            assert statuses == ["inactive", "estop", "inactive", "idle", "moving", "inactive", "idle", "inactive"], \
+                statuses
+            assert watch.stalled is None
+        finally:
+            watch.close()
+        bridge.stop()
+
+
+def motions(log):
+    return [c for _, c in log if c in MOTION]
+
+
+def test_a_configure_that_cannot_succeed_leaves_the_bridge_unconfigured_with_the_reason(probe, domain_id, tmp_path):
+    """A port that is no serial device (a retry will not mend it, as a permission denied would not;
+    the tests run as root, where no permission is denied) fails the configure with the reason: the
+    managed bridge stays unconfigured and says why; one that starts itself exits 2 with one line."""
+    port = tmp_path / "not-a-tty"
+    port.write_bytes(b"")
+    with NodeProcess("firebird_bridge", domain_id=domain_id, params=params(port, autostart=False)) as bridge:
+        assert not change(probe, "configure")
+        assert lifecycle_state(probe) == "unconfigured"
+        bridge.wait_for_output(rf"configure failed: cannot open serial port {port} at 9600 baud: not a serial device")
+        bridge.stop()
+    with NodeProcess("firebird_bridge", domain_id=domain_id, params=params(port)) as bridge:
+        assert bridge.proc.wait(15) == 2
+        assert f"error: firebird_bridge: cannot open serial port {port} at 9600 baud: not a serial device" \
+            in bridge.output()
+        assert "Traceback" not in bridge.output()

@@ -9,6 +9,7 @@ the process and never blocks for longer than ``write_timeout``.
 from __future__ import annotations
 
 import errno
+import termios
 
 import serial
 
@@ -111,11 +112,15 @@ class SerialLink:
 
 
 def _errno(exc: BaseException) -> int | None:
-    inner = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+    inner = exc.__context__ if isinstance(exc.__context__, (OSError, termios.error)) else exc
+    if isinstance(inner, termios.error):   # pyserial's tcgetattr on a file that is no terminal
+        return inner.args[0] if inner.args and isinstance(inner.args[0], int) else None
     return getattr(inner, "errno", None) if isinstance(inner, OSError) else None
 
 
 def _reason(exc: BaseException) -> str:
+    if _errno(exc) == errno.ENOTTY:
+        return "not a serial device (Inappropriate ioctl for device)"
     # pyserial wraps the OSError it caught; its strerror is the plain cause ("No such file or directory").
     inner = exc.__context__ if isinstance(exc.__context__, OSError) else exc
     if isinstance(inner, OSError) and inner.strerror and not isinstance(inner, serial.SerialException):
