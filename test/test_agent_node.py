@@ -197,6 +197,67 @@ def test_an_emergency_stop_pauses_the_agent_and_its_release_never_moves_the_robo
     node.stop()
 
 
+def agent_report(probe, since, predicate=lambda s: True, timeout=15.0):
+    """The agent's first /diagnostics report heard after ``since`` that satisfies ``predicate``."""
+    from gridnav_core.node import read_diagnostics
+    found = []
+
+    def match(msg):
+        found[:] = [s for s in read_diagnostics(msg) if s.name == "agent" and predicate(s)]
+        return bool(found)
+    probe.wait_for("/diagnostics", match, since=since, timeout=timeout)
+    return found[0]
+
+
+def show_until_report(robot, probe, since, predicate, timeout=15.0):
+    """Fresh pictures, as a camera gives them, until the agent reports (after ``since``) what ``predicate`` wants."""
+    deadline = time.monotonic() + timeout
+    while True:
+        robot.show((4, 5), [(2, 2)])
+        try:
+            return agent_report(probe, since, predicate, timeout=0.05)
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise
+
+
+def test_a_bridge_that_stops_taking_moves_pauses_the_agent_and_never_moves_the_robot_again_by_itself(
+        domain_id, probe, policy_file):
+    """The bridge's lifecycle as the agent sees it on firebird/status. A graph starting (inactive, then
+    idle once activated) holds the agent while it lasts and latches nothing: the start is the go. A
+    driving bridge deactivated (inactive) or losing its port (disconnected) in the middle of a move
+    pauses it; activated again or reconnected (idle), it stays paused however long fresh pictures come,
+    until a person resumes it."""
+    move_timeout = 0.5
+    node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file),
+                                                            "move_timeout": move_timeout, "diagnostics_period_s": 0.1})
+    probe.subscribe(ifc.DIAGNOSTICS)
+    robot = Robot(probe)
+    status = probe.publisher(ifc.FIREBIRD_STATUS)
+    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(status)
+    status.publish(String(data=ifc.FIREBIRD_INACTIVE))             # configured, not active yet
+    t0 = time.monotonic()
+    held = show_until_report(robot, probe, t0 + 2 * move_timeout, lambda s: s.value("bridge") == "inactive")
+    assert held.value("actions") == "0" and held.value("paused") == "false"   # held, not paused
+    status.publish(String(data=ifc.FIREBIRD_IDLE))                 # activated
+    robot.next_action((4, 5), [(2, 2)])                             # nothing latched: it goes
+    for lost, words in ((ifc.FIREBIRD_INACTIVE, "deactivated"), (ifc.FIREBIRD_DISCONNECTED, "lost its port")):
+        acted = len(robot.actions())
+        status.publish(String(data=lost))                           # the move under way is dropped
+        node.wait_for_output(rf"the bridge {words} \(firebird/status {lost}\): paused")
+        status.publish(String(data=ifc.FIREBIRD_IDLE))             # activated again, or reconnected
+        node.wait_for_output(rf"(?s)the bridge {words}.*the bridge is idle again; still paused until agent/pause")
+        back = time.monotonic()
+        report = show_until_report(robot, probe, back + 3 * move_timeout,   # long past the old restart
+                                   lambda s: s.value("bridge") == "idle")
+        assert (report.value("paused"), report.message) == ("true", "paused"), report
+        assert len(robot.actions()) == acted, f"after {lost}: the robot was moved with nobody resuming it"
+        assert probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=False)).message == "running"
+        robot.next_action((4, 5), [(2, 2)])
+    node.stop()
+
+
 def test_each_kind_of_bad_grid_state_gets_its_own_line(domain_id, probe, policy_file):
     node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
     robot = Robot(probe)
