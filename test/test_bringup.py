@@ -101,7 +101,15 @@ def test_the_whole_graph_plays_episodes_and_stops_by_itself(tmp_path, domain_id)
         assert [n for n, _, _ in outcomes] == ["1", "2"]
         assert all(o == "success" for _, o, _ in outcomes), outcomes   # grid world, optimal planner
         assert "[bringup] 2 episodes: 2 success, 0 collision, 0 timeout" in text
+        # the bridge, a managed node, was configured and activated by bringup once everything was
+        # started, and deactivated (its stop byte) before the SIGINTs
+        assert "autostart:=False" in text and "[bringup] configured, then activated: firebird_bridge" in text
+        lines = text.splitlines()
+        activated = next(i for i, x in enumerate(lines) if "configured, then activated" in x)
+        assert activated < next(i for i, x in enumerate(lines) if re.search(r"move 1: action", x))
+        deactivated = next(i for i, x in enumerate(lines) if re.search(r"\[firebird_bridge\].*deactivated: stop sent", x))
         # everyone stopped cleanly: the bridge's parting stop byte went down the sim's line
+        assert deactivated < next(i for i, x in enumerate(lines) if re.search(r"\[firebird_bridge\].*sent stop to", x))
         assert re.search(r"\[firebird_bridge\].*sent stop to /dev/pts/\d+", text)
         assert re.search(r"\[sim\].*closed serial port", text)
         assert "exit statuses: sim 0, perception 0, agent 0, firebird_bridge 0" in text
@@ -158,6 +166,27 @@ def test_ctrl_c_shuts_everything_down_cleanly(tmp_path, domain_id):
         assert "[bringup] stopping (SIGINT received)" in text
         assert "exit statuses: sim 0, perception 0, agent 0, firebird_bridge 0" in text
         assert all(gone(p) for p in pids.values())
+    finally:
+        bringup.kill()
+
+
+def test_a_transition_that_fails_is_reported_by_node_and_transition(tmp_path, domain_id):
+    """A bridge whose configure is refused (a bad parameter) stops the graph with one line naming the
+    node, the transition and the node's reason; the sim and the bridge alone, for a light graph."""
+    config = bringup_file(tmp_path)
+    data = yaml.safe_load(config.read_text())
+    data["nodes"] = [e for e in data["nodes"] if e["name"] not in ("perception", "agent")]
+    next(e for e in data["nodes"] if e["name"] == "firebird_bridge")["parameters"]["aim"] = "target"
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+    bringup = NodeProcess("bringup", "--config", str(config), "--domain-id", str(domain_id),
+                          domain_id=domain_id, cwd=tmp_path)
+    try:
+        assert bringup.proc.wait(60) == 1, bringup.output()[-3000:]
+        text = bringup.output()
+        assert ("[bringup] firebird_bridge: configure failed: aim must be one of ('heading', 'cell_centre'), got "
+                "'target'; stopping the graph") in text, text[-3000:]
+        assert "activated" not in text and "exit statuses: sim 0, firebird_bridge 0" in text
+        assert "Traceback" not in text
     finally:
         bringup.kill()
 

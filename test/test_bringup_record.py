@@ -168,6 +168,9 @@ def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episo
     assert "[bringup] 2 episodes: 2 success, 0 collision, 0 timeout" in text
     assert re.search(r"\[viz\] .*Foxglove at ws://127.0.0.1:\d+", text)
     assert "exit statuses: camera 0, perception 0, agent 0, firebird_bridge 0, viz 0" in text
+    # Both drivers are managed nodes: configured, then activated by bringup, and deactivated on the way out.
+    assert "[bringup] configured, then activated: camera, firebird_bridge" in text
+    assert re.search(r"\[firebird_bridge\].*deactivated: stop sent", text)
 
 
 def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, domain_id):
@@ -175,6 +178,8 @@ def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, 
     video, _, text, commands = drive_real_robot_graph(policy, tmp_path, domain_id, "--compose")
     assert re.search(r"started camera \(pid \d+\): container camera perception agent ", text)
     assert re.search(rf"camera\.source:={re.escape(str(video))}", text)
+    assert "camera.autostart:=False" in text   # the lifecycle camera in the container, driven by bringup
+    assert "[bringup] configured, then activated: camera, firebird_bridge" in text
     assert not re.search(r"started (perception|agent) ", text)
     moves = re.findall(r"\[firebird_bridge\].*move (\d+): action (\d)", text)
     assert len(moves) >= 2 and commands[-1] == "stop", (moves, commands)

@@ -6,10 +6,13 @@ retried, and the node stops cleanly; a file that is not there stops it at start-
 """
 
 import re
+import time
 
 import cv2
 import numpy as np
 import pytest
+
+from lifecycle_msgs.msg import Transition
 
 from gridnav_core import diagnostics, interfaces as ifc
 from gridnav_core.gridworld import GridSpec
@@ -137,3 +140,67 @@ def test_bad_camera_parameters_are_named(domain_id):
     camera.proc.wait(30)
     assert camera.stop(expect=2) == 2
     assert "error: camera: rate_hz must be a positive number, got 0.0" in camera.output()
+
+
+def change(probe, transition):
+    request = ifc.CHANGE_STATE.srv_type.Request(transition=Transition(label=transition))
+    return probe.call(ifc.CHANGE_STATE.srv_type, ifc.lifecycle_service(ifc.CHANGE_STATE, "camera"), request,
+                      timeout=15).success
+
+
+def report_after(probe, since, predicate=lambda s: True, timeout=20.0) -> diagnostics.Status:
+    """The camera's first /diagnostics report heard after ``since`` that satisfies ``predicate``."""
+    found = []
+
+    def match(msg):
+        found[:] = [s for s in read_diagnostics(msg) if s.name == "camera" and predicate(s)]
+        return bool(found)
+    probe.wait_for("/diagnostics", match, since=since, timeout=timeout)
+    return found[0]
+
+
+def test_each_transition_of_the_camera(probe, domain_id, video):
+    """autostart false, as bringup starts it: unconfigured (nothing open), configure (the file open, no
+    frame read or published), activate (published), deactivate (nothing read or published: the count
+    stays put over later reports), activate again, deactivate and cleanup (closed), configure, shutdown."""
+    probe.subscribe(ifc.CAMERA_INFO)
+    probe.subscribe(ifc.DIAGNOSTICS)
+    camera = NodeProcess("camera", domain_id=domain_id,
+                         params={"source": str(video), "rate_hz": 30.0, "autostart": False,
+                                 "diagnostics_period_s": 0.1})
+    try:
+        first = report_after(probe, 0.0, lambda s: s.value("lifecycle") == "unconfigured", timeout=30)
+        assert first.level == diagnostics.WARN and first.value("frames") == "0"
+        assert change(probe, "configure")
+        t0 = time.monotonic()
+        idle = report_after(probe, t0 + 0.3, lambda s: s.value("lifecycle") == "inactive")
+        assert (idle.value("state"), idle.value("frames read"), idle.value("frames")) == ("streaming", "0", "0")
+        assert idle.message == "inactive: the source is open, nothing is published"
+        assert probe.messages("/camera/camera_info") == []
+
+        t0 = time.monotonic()
+        assert change(probe, "activate")
+        probe.wait_for("/camera/camera_info", since=t0)
+        live = report_after(probe, t0, lambda s: int(s.value("frames")) >= 3)
+        assert live.level == diagnostics.OK and live.value("lifecycle") == "active"
+
+        assert change(probe, "deactivate")
+        t0 = time.monotonic()
+        held = report_after(probe, t0, lambda s: s.value("lifecycle") == "inactive")
+        later = report_after(probe, t0 + 0.5, lambda s: s.value("lifecycle") == "inactive")
+        for key in ("frames", "frames read"):
+            assert later.value(key) == held.value(key), (held, later)   # nothing read, nothing published
+        infos = len(probe.messages("/camera/camera_info"))
+        assert infos <= int(held.value("frames"))
+
+        t0 = time.monotonic()
+        assert change(probe, "activate")
+        report_after(probe, t0, lambda s: int(s.value("frames")) >= int(held.value("frames")) + 3)
+        assert change(probe, "deactivate") and change(probe, "cleanup")
+        closed = report_after(probe, time.monotonic(), lambda s: s.value("lifecycle") == "unconfigured")
+        assert closed.message == "unconfigured"
+        assert change(probe, "configure") and change(probe, "shutdown")
+        report_after(probe, time.monotonic(), lambda s: s.value("lifecycle") == "finalized")
+    finally:
+        camera.stop()   # SIGINT; asserts exit status 0
+    assert "Traceback" not in camera.output()

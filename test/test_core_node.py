@@ -232,3 +232,83 @@ def test_a_graph_that_is_not_opened_gets_the_localhost_profile_and_an_opened_one
     assert "<address>127.0.0.1</address>" in config.config_path("fastdds.xml").read_text()   # the speed opt-in too
     assert "interfaceWhiteList" not in config.config_path("fastdds_network.xml").read_text()
 
+
+
+# ------------------------------------------------------------------ managed nodes
+class Driver:
+    """A managed node of the test's own: each transition does what ``plan`` says (None: succeeds)."""
+
+    @staticmethod
+    def make(context, plan, autostart=False):
+        from gridnav_core.managed import ManagedNode, TransitionError
+
+        class _Driver(ManagedNode):
+            def __init__(self, **kwargs):
+                super().__init__("driver", **kwargs)
+                self.autostart = autostart
+                self.calls = []
+
+            def _step(self, name):
+                self.calls.append(name)
+                what = plan.get(name)
+                if what == "refuse":
+                    raise TransitionError(f"no {name} today")
+                if what == "bug":
+                    raise KeyError("oops")
+
+            def configure(self):
+                self._step("configure")
+
+            def activate(self):
+                self._step("activate")
+
+            def deactivate(self):
+                self._step("deactivate")
+
+            def cleanup(self):
+                self._step("cleanup")
+        return _Driver(context=context, enable_rosout=False)
+
+
+def test_a_managed_node_refuses_with_its_reason_and_a_bug_releases_everything(context):
+    from gridnav_core.managed import FAILED_LINE, FAILURE, SUCCESS, ERROR
+
+    node = Driver.make(context, {"activate": "refuse", "deactivate": "bug"})
+    try:
+        assert node.lifecycle_state == "unconfigured" and not node.active
+        assert node.trigger_configure() == SUCCESS and node.lifecycle_state == "inactive"
+        assert node.trigger_activate() == FAILURE          # refused: stays inactive, with the reason
+        assert node.lifecycle_state == "inactive" and not node.active and node.failure == "no activate today"
+        node.__class__.activate = lambda self: self.calls.append("activate")
+        assert node.trigger_activate() == SUCCESS and node.active and node.failure == ""
+        assert node.trigger_deactivate() == ERROR          # a bug: error processing releases everything
+        assert node.lifecycle_state == "unconfigured" and not node.active
+        assert node.calls[-2:] == ["deactivate", "cleanup"] and node.failure == "KeyError: 'oops'"
+    finally:
+        node.destroy_node()
+    line = "[ERROR] [1797856499.3] [firebird_bridge]: configure failed: aim must be one of ('heading',)"
+    match = FAILED_LINE.search(line)
+    assert match.group("node", "transition", "reason") == ("firebird_bridge", "configure",
+                                                          "aim must be one of ('heading',)")
+
+
+def test_autostart_configures_every_managed_node_then_activates_them_and_a_refusal_is_one_error(context):
+    from gridnav_core import managed
+
+    order = []
+    nodes = [Driver.make(context, {}, autostart=True), Driver.make(context, {}, autostart=False)]
+    try:
+        for n in nodes:
+            n.calls = order
+        managed.start(nodes)
+        assert order == ["configure", "activate"] and nodes[0].active and not nodes[1].active
+    finally:
+        for n in nodes:
+            n.destroy_node()
+    node = Driver.make(context, {"configure": "refuse"}, autostart=True)
+    try:
+        with pytest.raises(ParameterError, match=r"^driver: no configure today$"):
+            managed.start([node])
+        assert node.lifecycle_state == "unconfigured"
+    finally:
+        node.destroy_node()
