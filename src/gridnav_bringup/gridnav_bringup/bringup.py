@@ -250,7 +250,8 @@ class Child:
     """One node's process; its output comes out prefixed with its name, and its serial port line is caught."""
 
     def __init__(self, spec: dict, params_file: Path | None, env: dict, out, lock: threading.Lock, width: int,
-                 params: dict | None = None, namespace: str = "", heartbeat_period: float | None = None):
+                 params: dict | None = None, namespace: str = "", heartbeat_period: float | None = None,
+                 on_exit=None):
         self.name = spec["name"]
         self.params = dict(params or {})
         self.port: str | None = None
@@ -260,7 +261,7 @@ class Child:
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
         ros_args = ["--ros-args", "--params-file", str(params_file), *ns] if params_file is not None else []
         self.process = supervise.Process(spec["argv"] + ros_args, name=self.name, env=env, on_line=self._line,
-                                         heartbeat_period=heartbeat_period)
+                                         heartbeat_period=heartbeat_period, on_exit=on_exit)
         self.proc = self.process.proc
         self.heartbeat: supervise.HeartbeatWatch | None = None
 
@@ -315,6 +316,7 @@ class Bringup:
         self._abort_wanted = False   # a fault cut the episode off: the referee reports it on the way out
         self.stop_key: safety.StopKey | None = None
         self._key_pressed = None   # a guard condition of bringup's node: the stop key was pressed
+        self._child_gone = None    # another: a child's output ended (it exited)
         self._estop_client = None
 
     def say(self, text: str) -> None:
@@ -388,7 +390,8 @@ class Bringup:
                                if spec.get("ros_args", True) else None)
             child = Child(dict(spec), params_file, env, self.out, self.lock, width, params,
                           getattr(self.args, "namespace", ""),
-                          settings["heartbeat_period"] if spec.get("heartbeat") else None)
+                          settings["heartbeat_period"] if spec.get("heartbeat") else None,
+                          on_exit=self._wake)
             self.children.append(child)
             if spec.get("heartbeat"):
                 child.heartbeat = supervise.HeartbeatWatch(
@@ -510,6 +513,9 @@ class Bringup:
         topic = self.episode_topic
         self._episodes_sub = node.create_subscription(topic.msg_type, topic.name, self._on_episode, topic.sub_qos())
         self._key_pressed = node.create_guard_condition(self._on_stop_key)
+        # A child's exit wakes the watch loop at once (its reader thread triggers this), rather than at
+        # its next turn: a dead node's parting stop for the robot must not wait.
+        self._child_gone = node.create_guard_condition(lambda: None)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         self._ros = (context, node, executor)
@@ -563,6 +569,14 @@ class Bringup:
         at once; the main loop does the rest (_handle_stall)."""
         port, error = safety.send_stop(child.params) if child.name == BRIDGE else (None, None)
         self._stall = (child, gap, port, error)
+        self._wake()
+
+    def _wake(self) -> None:
+        """Wake the watch loop now (from another thread: a child's reader, a heartbeat watch)."""
+        try:
+            self._child_gone.trigger()
+        except Exception:   # noqa: BLE001 - bringup's node is already gone: nothing left to wake
+            pass
 
     def _handle_stall(self) -> None:
         """A frozen or hung child: report the episode aborted, kill it, and stop the graph (exit 1)."""

@@ -158,7 +158,8 @@ class Process:
     def __init__(self, argv: list[str], *, name: str | None = None, env: Mapping[str, str] | None = None,
                  cwd: str | os.PathLike | None = None, log_path: str | os.PathLike | None = None,
                  on_line: Callable[[str], None] | None = None, tie_to_supervisor: bool = True,
-                 heartbeat_period: float | None = None, stdin=subprocess.DEVNULL):
+                 heartbeat_period: float | None = None, stdin=subprocess.DEVNULL,
+                 on_exit: Callable[[], None] | None = None):
         self.argv = [str(a) for a in argv]
         self.name = name or Path(self.argv[0]).name
         env = dict(os.environ if env is None else env)
@@ -190,6 +191,7 @@ class Process:
             if beat_write is not None:
                 os.close(beat_write)   # the child's alone: its exit is end-of-file here
         self._thread = None
+        self._on_exit = on_exit
         if on_line and not self._log:
             self._thread = threading.Thread(target=self._copy, args=(on_line,), daemon=True)
             self._thread.start()
@@ -198,6 +200,13 @@ class Process:
     def _copy(self, on_line) -> None:
         for line in self.proc.stdout:
             on_line(line if line.endswith("\n") else line + "\n")
+        # End of its output: the child is gone (or going). Tell the supervisor now, not at its next poll.
+        if self._on_exit is not None:
+            try:
+                self.proc.wait(1.0)
+            except subprocess.TimeoutExpired:
+                pass
+            self._on_exit()
 
     @property
     def pid(self) -> int:
