@@ -138,3 +138,54 @@ camera:
     # Probability per frame that one of the robot's two markers is not seen
     # (glare, a hand in the way): perception finds no robot in that frame.
     marker_miss_prob: 0.02
+
+# The overhead camera's geometry (gridnav_sim.scene.OverheadView): where the
+# lens is and how it bends the picture. These defaults are the picture the sim
+# has always drawn: a camera straight above the arena's centre, no distortion,
+# the arena filling the frame (config/gridnav.yaml render: width, height,
+# margin_px). With a flat scene (below) that view is drawn as the arena's plan,
+# pixel for pixel. bench/perception_robustness.py draws webcam views instead.
+# A camera of other geometry needs perception's arena_corners to match: the
+# sim's renderer gives them (SceneRenderer.arena_corners).
+overhead_camera:
+  # Height of the lens above the floor, metres. It sets the parallax of what
+  # stands on the floor (a box's top, the robot's marker plate).
+  height_m: 3.0
+  # Angle between the optical axis and the vertical, degrees (0..60); the axis
+  # passes through the arena's centre.
+  tilt_deg: 0.0
+  # Direction in which the camera stands off the arena's centre (it looks back
+  # at the centre), degrees clockwise from north (the goal line's side).
+  tilt_azimuth_deg: 180.0
+  # Rotation of the picture about the optical axis, degrees.
+  roll_deg: 0.0
+  # Radial lens distortion, OpenCV's plumb_bob model: camera_info's
+  # D = [k1, k2, 0, 0, 0] on normalized image coordinates; k1 < 0 is barrel
+  # (lines bow outwards), k1 > 0 pincushion.
+  k1: 0.0
+  k2: 0.0
+  # false: each image axis is scaled so the arena fills the frame less
+  # render.margin_px (the sim's picture); true: one focal length (square
+  # pixels, as a real camera has), fitted so that the whole arena is in the
+  # frame less the margin.
+  square_pixels: false
+
+# The scene in 3-D (gridnav_sim.scene.SceneStyle), beyond the plan's colours of
+# config/gridnav.yaml's render section.
+scene:
+  # Height of the obstacle boxes and of the robot's marker plate, metres. 0:
+  # a flat scene (the sim's picture). A Fire Bird V's plate is about 0.10 m up.
+  obstacle_height_m: 0.0
+  plate_height_m: 0.0
+  # Resolution of the floor's texture, pixels per cell (the 640x512 plan has 64).
+  floor_pixels_per_cell: 64
+  # The room's floor around the arena, and a band of tape along the arena's
+  # border (outside it) border_width_cells wide (0: none). RGB.
+  surround_rgb: [165, 160, 150]
+  border_rgb: [70, 70, 70]
+  border_width_cells: 0.1
+  # What a camera sees above the horizon (a camera on the robot): a wall. RGB.
+  wall_rgb: [120, 125, 135]
+  # Brightness of a box's side faces, facing away from and towards the light
+  # (its top is 1): what makes a box look like a box.
+  side_shade: [0.55, 0.85]

@@ -6,19 +6,36 @@ its rear, so the blue-to-red vector is its heading. The robot pose is
 continuous (cell units: x along columns, y along rows, heading clockwise from
 north in radians), so the same renderer serves the grid world (cell centres)
 and the physical arena model. Frames are RGB, uint8, height x width x 3.
+
+This is the arena's plan: the floor as seen from straight above, every object
+flat on it. :mod:`gridnav_sim.scene` puts the same floor into 3-D and looks at
+it through a pinhole camera; a straight-down camera on a flat scene is drawn
+by this plan, pixel for pixel.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Mapping
+from typing import Iterable, Mapping, NamedTuple
 
 import cv2
 import numpy as np
 
 from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
+
+
+#: An obstacle block is drawn this much (cells) inside each edge of its cell, like a block on a floor.
+OBSTACLE_INSET_CELLS = 0.08
+
+
+class Disc(NamedTuple):
+    """A filled circle in pixels: where a marker is drawn."""
+
+    u: float
+    v: float
+    radius: float
 
 
 @dataclass(frozen=True)
@@ -102,7 +119,7 @@ class ArenaRenderer:
         for c in range(spec.cols + 1):
             x, _ = self.to_pixels(c, 0)
             cv2.line(img, _pt(x, y0), _pt(x, self.to_pixels(0, spec.rows)[1]), s.grid_line_rgb, 1)
-        inset = 0.08  # obstacles a little smaller than their cell, like blocks on a floor
+        inset = OBSTACLE_INSET_CELLS
         for r, c in obstacles:
             a = self.to_pixels(c + inset, r + inset)
             b = self.to_pixels(c + 1 - inset, r + 1 - inset)
@@ -129,6 +146,17 @@ class ArenaRenderer:
     def render_cell(self, agent: Cell, heading: float, obstacles: Iterable[Cell]) -> np.ndarray:
         """A frame with the robot at the centre of a grid cell."""
         return self.render(agent[1] + 0.5, agent[0] + 0.5, heading, obstacles)
+
+    def marker_discs(self, x: float, y: float, heading: float) -> tuple[Disc, Disc]:
+        """The (front, rear) marker discs :meth:`render` draws for a robot at (x, y, heading)."""
+        s = self.style
+        scale = min(self.cell_w, self.cell_h)
+        cx, cy = self.to_pixels(x, y)
+        fx, fy = math.sin(heading), -math.cos(heading)
+        off = s.marker_offset_cells * scale
+        # One pixel more than drawn, so the anti-aliased rim goes too.
+        rad = s.marker_radius_cells * scale + 1.5
+        return Disc(cx + fx * off, cy + fy * off, rad), Disc(cx - fx * off, cy - fy * off, rad)
 
 
 def _pt(x: float, y: float) -> tuple[int, int]:

@@ -51,7 +51,7 @@ from .layouts import LayoutSampler
 from .physical.arena import ContinuousArena, WorldConfig
 from .physical.camera import CameraModel, CameraNoise, marker_discs
 from .planner import plan
-from .render import ArenaRenderer
+from .scene import overhead_renderer
 
 NODE_NAME = "sim"
 PARAMETER_FILE = "sim.yaml"
@@ -150,7 +150,7 @@ class SimNode(Node):
         self.sampler = LayoutSampler(self.spec, p.scenario, obstacles, p.layout_seed, seed)
         robot_seed, camera_seed = np.random.SeedSequence(seed).spawn(2)
         self.camera = CameraModel(CameraNoise.from_config(p.world), seed=camera_seed)
-        self.renderer = ArenaRenderer(self.spec)
+        self.renderer = overhead_renderer(self.spec)   # arena.yaml's camera geometry; by default the plan
         self.scale = p.time_scale
         self.pause_s = max(p.reset_pause / self.scale, 3.0 / p.camera_rate)
         now = time.monotonic()
