@@ -69,6 +69,19 @@
     # Fraction (0..1) of the body disc (markers included in the disc, so at
     # most about 0.7) that must be dark for the robot to count as found.
     body_min_fraction: 0.3
+    # --- robot search ------------------------------------------------------
+    # Cells beyond the arena's four corners in which the robot's markers are
+    # searched too: a robot at the border overhangs it, and seen by a tilted
+    # camera its raised marker plate leans outwards. A pose found out there is
+    # put in the nearest border cell. 0: the arena only. Costs little (the
+    # canonical image grows by the margin).
+    robot_search_margin_cells: 0.75
+    # How many of the largest red and of the largest blue blobs are tried as
+    # the robot's marker pair: the pair kept is the one that passes the
+    # separation and body checks (the darkest body if several do), so a red or
+    # blue object in view (a shoe) does not hide the robot. 1: only the
+    # largest of each colour is tried.
+    marker_candidates: 4
     # --- node --------------------------------------------------------------
     # Seconds between two error (or "robot not found") log lines of the same
     # kind; a bad camera stream must not flood the log.

@@ -68,7 +68,7 @@ def debug_view(extractor: GridExtractor, frame: np.ndarray, detection: Detection
     view = extractor.canonical_view(frame, pixels_per_cell)
     if detection is not None:
         obstacles, pose = detection.obstacles, detection.pose
-        row, col = pose.cell
+        row, col = detection.cell
         caption = f"robot ({row}, {col}) {math.degrees(pose.heading):.0f} deg"
     else:
         found = extractor.cell_fractions(frame) >= extractor.config.obstacle_min_fraction

@@ -7,21 +7,29 @@ camera works as well as the renderer's straight-down one.
 
 One frame costs two small warps instead of any full-frame work:
 
-1. the whole arena is warped to a canonical top-down image of a few pixels
-   per cell (``grid_pixels_per_cell``); green obstacles are counted per cell
-   there, and the red (front) and blue (rear) markers are found coarsely;
-2. a patch of about one cell around the robot is warped at a finer scale
+1. the whole arena, and ``robot_search_margin_cells`` around it, is warped to
+   a canonical top-down image of a few pixels per cell
+   (``grid_pixels_per_cell``); green obstacles are counted per cell of the
+   arena there, and the red (front) and blue (rear) markers are found
+   coarsely, in the margin too (a robot at the border overhangs it);
+2. for each plausible pair of a red and a blue blob (up to
+   ``marker_candidates`` of each colour, their distance about the markers'),
+   a patch of about one cell around the pair is warped at a finer scale
    (``pose_pixels_per_cell``); the markers' centroids there give the pose to
    a small fraction of a cell and the heading to about a degree, and the dark
-   body around them confirms that it is the robot.
+   body around them confirms that it is the robot. The pair kept is the one
+   that passes these checks (with the darkest body if several do), not the
+   largest blobs: a red or blue object in view does not hide the robot.
 
 Its parameters are :class:`~gridnav_perception.settings.PerceptionConfig`.
 
 Cell coordinates follow the simulator: x along columns, y along rows, both in
 cell units from the arena's top-left corner; the heading is clockwise from
-north (towards row 0) in radians, in (-pi, pi]. A frame where a marker or the
-body is missing, or the markers are implausibly far apart, yields ``None``:
-no state rather than a wrong one.
+north (towards row 0) in radians, in (-pi, pi]. A pose measured in the margin,
+outside the arena, gets the nearest border cell as its cell (the robot's
+centre cannot leave the arena; its plate seen at an angle can). A frame where a
+marker or the body is missing, or no red and blue pair is the markers' distance
+apart around a dark body, yields ``None``: no state rather than a wrong one.
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ import numpy as np
 from gridnav_core.gridworld import GridSpec
 
 from .settings import HUE_MAX, PerceptionConfig
+
+_NEAR_CELLS = 0.25   # a marker in the fine patch is the blob within this distance of the coarse one
 
 @dataclass(frozen=True)
 class ColourRange:
@@ -64,7 +74,8 @@ class Pose:
 
     @property
     def cell(self) -> tuple[int, int]:
-        """The (row, column) of the cell holding the robot's centre."""
+        """The (row, column) of the cell holding the robot's centre (a centre outside the arena:
+        of the cell holding it on the grid extended; :attr:`Detection.cell` is the border cell)."""
         return int(math.floor(self.y)), int(math.floor(self.x))
 
 
@@ -75,10 +86,7 @@ class Detection:
     state: np.ndarray
     pose: Pose
     obstacles: tuple[tuple[int, int], ...]
-
-    @property
-    def cell(self) -> tuple[int, int]:
-        return self.pose.cell
+    cell: tuple[int, int]       # the agent's cell of the state: the pose's, or the nearest border cell
 
 
 class GridExtractor:
@@ -98,7 +106,13 @@ class GridExtractor:
         self.image_to_cell = np.linalg.inv(self.cell_to_image)  # for tools that map pixels back to cells
         g = cfg.grid_pixels_per_cell
         self._grid_size = (spec.cols * g, spec.rows * g)  # (width, height), as OpenCV wants
-        self._grid_map = self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0)
+        # The search image: the arena and a margin of m canonical pixels around it.
+        m = self._margin_px = int(round(cfg.robot_search_margin_cells * g))
+        self._search_size = (spec.cols * g + 2 * m, spec.rows * g + 2 * m)
+        self._search_map = self.cell_to_image @ _pixels_to_cells(g, -m / g, -m / g)
+        # With a margin, what lies beyond the frame is black, not copies of its edge: a marker cut
+        # by the frame's edge must not be smeared out into the margin.
+        self._search_border = cv2.BORDER_CONSTANT if m else cv2.BORDER_REPLICATE
         p = cfg.pose_pixels_per_cell
         # The pose patch reaches past the body, so markers are whole even if the coarse centre is off.
         self._patch_half = 1.25 * cfg.body_radius_cells
@@ -118,36 +132,31 @@ class GridExtractor:
     def extract(self, frame: np.ndarray) -> Detection | None:
         """The state and pose a BGR uint8 frame shows, or ``None`` when the robot is not found."""
         frame, to_hsv = self._readable(frame)
-        cfg, spec = self.config, self.spec
-        g = cfg.grid_pixels_per_cell
-        hsv = cv2.cvtColor(self._warp_grid(frame), to_hsv)
-        front = _largest_blob(self._front.mask(hsv), self._min_marker_px_grid)
-        rear = _largest_blob(self._rear.mask(hsv), self._min_marker_px_grid)
-        if front is None or rear is None:
-            return None
-        # canonical pixel (u, v) has its centre at cell coordinates ((u + 0.5) / g, (v + 0.5) / g)
-        cx = (front[0] + rear[0] + 1.0) / (2 * g)
-        cy = (front[1] + rear[1] + 1.0) / (2 * g)
-        arena_value = cv2.mean(hsv)[2]
-        pose = self._measure_pose(frame, to_hsv, cx, cy, arena_value)
+        spec = self.spec
+        search = cv2.cvtColor(self._warp_search(frame), to_hsv)
+        hsv = self._arena_part(search)
+        pose = self._find_robot(frame, to_hsv, search, cv2.mean(hsv)[2])
         if pose is None:
             return None
         row, col = pose.cell
         if not (0 <= row < spec.rows and 0 <= col < spec.cols):
-            return None
+            margin = self._margin_px / self.config.grid_pixels_per_cell
+            if not (-margin <= pose.x < spec.cols + margin and -margin <= pose.y < spec.rows + margin):
+                return None
+            row, col = min(max(row, 0), spec.rows - 1), min(max(col, 0), spec.cols - 1)
         obstacles = self._obstacle_cells(hsv, pose)
         state = self._base_state.copy()
         bits = state.reshape(spec.n_cells, spec.bits_per_cell)
         bits[:, spec.obstacle_bit] = obstacles.ravel()
         bits[row * spec.cols + col, spec.agent_bit] = 1
         cells = tuple((int(r), int(c)) for r, c in zip(*np.nonzero(obstacles)))
-        return Detection(state, pose, cells)
+        return Detection(state, pose, cells, (row, col))
 
     def cell_fractions(self, frame: np.ndarray, pose: Pose | None = None) -> np.ndarray:
         """(rows, cols) share of obstacle green per cell, of the pixels a robot at ``pose`` leaves
         in view (all pixels without a pose): what ``obstacle_min_fraction`` is compared with."""
         frame, to_hsv = self._readable(frame)
-        return self._green_fractions(cv2.cvtColor(self._warp_grid(frame), to_hsv), pose)
+        return self._green_fractions(self._arena_part(cv2.cvtColor(self._warp_search(frame), to_hsv)), pose)
 
     def canonical_view(self, frame: np.ndarray, pixels_per_cell: int | None = None) -> np.ndarray:
         """The frame warped to the canonical top-down image the extractor segments (BGR), or to
@@ -155,7 +164,7 @@ class GridExtractor:
         frame, to_hsv = self._readable(frame)
         g = pixels_per_cell or self.config.grid_pixels_per_cell
         if g == self.config.grid_pixels_per_cell:
-            grid = self._warp_grid(frame)
+            grid = self._arena_part(self._warp_search(frame))
         else:
             grid = cv2.warpPerspective(frame, self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0),
                                        (self.spec.cols * g, self.spec.rows * g),
@@ -177,9 +186,41 @@ class GridExtractor:
             return frame[:, :, ::-1], cv2.COLOR_RGB2HSV
         return frame, cv2.COLOR_BGR2HSV
 
-    def _warp_grid(self, frame: np.ndarray) -> np.ndarray:
-        return cv2.warpPerspective(frame, self._grid_map, self._grid_size,
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+    def _warp_search(self, frame: np.ndarray) -> np.ndarray:
+        """The canonical top-down image of the arena and the search margin around it."""
+        return cv2.warpPerspective(frame, self._search_map, self._search_size,
+                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=self._search_border)
+
+    def _arena_part(self, search: np.ndarray) -> np.ndarray:
+        """The arena's own pixels of a search image (a view, no copy)."""
+        m, (w, h) = self._margin_px, self._grid_size
+        return search[m:m + h, m:m + w] if m else search
+
+    def _find_robot(self, frame: np.ndarray, to_hsv: int, search: np.ndarray, arena_value: float) -> Pose | None:
+        """The marker pair that is the robot: coarse candidates in the search image, each checked in a fine patch."""
+        cfg = self.config
+        g, m, k = cfg.grid_pixels_per_cell, self._margin_px, cfg.marker_candidates
+        fronts = _blobs(self._front.mask(search), self._min_marker_px_grid, k)
+        rears = _blobs(self._rear.mask(search), self._min_marker_px_grid, k)
+        if not fronts or not rears:
+            return None
+        # canonical pixel (u, v) has its centre at cell coordinates ((u - m + 0.5) / g, (v - m + 0.5) / g)
+        fronts = [((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in fronts]
+        rears = [((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in rears]
+        if k == 1:   # the largest of each colour, whatever their distance: the fine check decides
+            return self._measure_pose(frame, to_hsv, fronts[0], rears[0], arena_value, near=False)[0]
+        lo, hi = cfg.marker_separation_cells
+        slack = 2.0 / g          # coarse centroids are good to a pixel or so of the canonical image
+        best, best_score = None, -1.0
+        for f in fronts:
+            for r in rears:
+                if not lo - slack <= math.hypot(f[0] - r[0], f[1] - r[1]) <= hi + slack:
+                    continue
+                pose, score = self._measure_pose(frame, to_hsv, f, r, arena_value, near=True)
+                if pose is not None and score > best_score:
+                    best, best_score = pose, score
+        return best
+
 
     def _check_frame(self, frame) -> None:
         cfg = self.config
@@ -193,11 +234,18 @@ class GridExtractor:
             raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]} but the calibration is for "
                              f"{cfg.image_width}x{cfg.image_height} (image_width x image_height)")
 
-    def _measure_pose(self, frame: np.ndarray, to_hsv: int, cx: float, cy: float,
-                      arena_value: float) -> Pose | None:
-        """Refine the pose in a fine patch around the coarse centre; ``None`` unless it is the robot."""
+    def _measure_pose(self, frame: np.ndarray, to_hsv: int, front_xy, rear_xy,
+                      arena_value: float, near: bool) -> tuple[Pose | None, float]:
+        """Refine a coarse marker pair in a fine patch around it: the pose and the share of the body
+        disc that is dark, or ``(None, 0)`` unless it is the robot.
+
+        ``near``: in the patch, take each colour's largest blob within
+        ``_NEAR_CELLS`` of where the coarse search saw it (so a look-alike in the
+        patch is not taken instead); otherwise its largest blob.
+        """
         cfg = self.config
         p = cfg.pose_pixels_per_cell
+        cx, cy = (front_xy[0] + rear_xy[0]) / 2.0, (front_xy[1] + rear_xy[1]) / 2.0
         x0, y0 = cx - self._patch_half, cy - self._patch_half
         patch_map = self.cell_to_image @ _pixels_to_cells(p, x0, y0)
         # Outside the frame is black, not a copy of the edge: a marker cut by the frame edge
@@ -206,24 +254,32 @@ class GridExtractor:
                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         hsv = cv2.cvtColor(patch, to_hsv)
-        front = _largest_blob(self._front.mask(hsv), self._min_marker_px_patch)
-        rear = _largest_blob(self._rear.mask(hsv), self._min_marker_px_patch)
+        if near:
+            reach = _NEAR_CELLS * p
+            front = _largest_blob_near(self._front.mask(hsv), self._min_marker_px_patch,
+                                       ((front_xy[0] - x0) * p - 0.5, (front_xy[1] - y0) * p - 0.5), reach)
+            rear = _largest_blob_near(self._rear.mask(hsv), self._min_marker_px_patch,
+                                      ((rear_xy[0] - x0) * p - 0.5, (rear_xy[1] - y0) * p - 0.5), reach)
+        else:
+            front = _largest_blob(self._front.mask(hsv), self._min_marker_px_patch)
+            rear = _largest_blob(self._rear.mask(hsv), self._min_marker_px_patch)
         if front is None or rear is None:
-            return None
+            return None, 0.0
         fx, fy = x0 + (front[0] + 0.5) / p, y0 + (front[1] + 0.5) / p
         rx, ry = x0 + (rear[0] + 0.5) / p, y0 + (rear[1] + 0.5) / p
         dx, dy = fx - rx, fy - ry
         lo, hi = cfg.marker_separation_cells
         if not lo <= math.hypot(dx, dy) <= hi:
-            return None
+            return None, 0.0
         dark = hsv[:, :, 2] <= cfg.body_max_value_ratio * arena_value
-        if np.count_nonzero(dark & self._body_disc) < cfg.body_min_fraction * self._body_disc_px:
-            return None
+        body = np.count_nonzero(dark & self._body_disc) / self._body_disc_px
+        if body < cfg.body_min_fraction:
+            return None, 0.0
         # image rows grow southwards, so north is -y; clockwise from north: atan2(east, north)
         heading = math.atan2(dx, -dy)
         if heading <= -math.pi:
             heading = math.pi
-        return Pose((fx + rx) / 2, (fy + ry) / 2, heading)
+        return Pose((fx + rx) / 2, (fy + ry) / 2, heading), body
 
     def _obstacle_cells(self, hsv: np.ndarray, pose: Pose) -> np.ndarray:
         return self._green_fractions(hsv, pose) >= self.config.obstacle_min_fraction
@@ -250,6 +306,29 @@ def _pixels_to_cells(pixels_per_cell: int, x0: float, y0: float) -> np.ndarray:
     """Homography from a canonical image's pixel indices to cell coordinates (pixel centres)."""
     s = 1.0 / pixels_per_cell
     return np.array([[s, 0.0, x0 + 0.5 * s], [0.0, s, y0 + 0.5 * s], [0.0, 0.0, 1.0]])
+
+
+def _blobs(mask: np.ndarray, min_pixels: float, most: int) -> list[tuple[float, float]]:
+    """Centroids (u, v) of the ``most`` largest 8-connected blobs of a mask with ``min_pixels`` or more."""
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n < 2:
+        return []
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    order = np.argsort(-areas, kind="stable")[:most]
+    return [(float(centroids[i + 1, 0]), float(centroids[i + 1, 1])) for i in order if areas[i] >= min_pixels]
+
+
+def _largest_blob_near(mask: np.ndarray, min_pixels: float, at: tuple[float, float],
+                       reach: float) -> tuple[float, float] | None:
+    """Centroid of the largest blob (``min_pixels`` or more) whose centroid lies within ``reach`` of ``at``."""
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    best, best_area = None, min_pixels - 1
+    for i in range(1, n):
+        area = stats[i, cv2.CC_STAT_AREA]
+        u, v = centroids[i]
+        if area > best_area and math.hypot(u - at[0], v - at[1]) <= reach:
+            best, best_area = (float(u), float(v)), area
+    return best
 
 
 def _largest_blob(mask: np.ndarray, min_pixels: float) -> tuple[float, float] | None:

@@ -44,6 +44,11 @@ DESCRIPTIONS = {
     "body_radius_cells": "radius of the robot's dark body, in cells (body check and obstacle occlusion)",
     "body_max_value_ratio": "a body pixel's HSV value is at most this fraction of the arena's mean value",
     "body_min_fraction": "fraction (0..1) of the body disc that must be dark for the robot to count as found",
+    "robot_search_margin_cells": "cells beyond the arena's four corners searched for the robot's markers (a robot at "
+                                 "the border overhangs it, and its raised plate leans outwards in the picture); "
+                                 "0: the arena only",
+    "marker_candidates": "how many of the largest red and of the largest blue blobs are tried as the marker pair; "
+                         "the pair kept passes the separation and body checks (1: the largest of each only)",
 }
 
 HUE_MAX = 179  # OpenCV stores hue as degrees / 2 in 8 bits
@@ -73,6 +78,8 @@ class PerceptionConfig:
     body_radius_cells: float
     body_max_value_ratio: float
     body_min_fraction: float
+    robot_search_margin_cells: float
+    marker_candidates: int
 
     @classmethod
     def from_parameters(cls, values: Mapping, **overrides) -> "PerceptionConfig":
@@ -121,6 +128,10 @@ class PerceptionConfig:
                       f"got {self.body_radius_cells}")
         if self.marker_min_area_cells <= 0:
             raise bad(f"marker_min_area_cells must be positive, got {self.marker_min_area_cells}")
+        if not 0.0 <= self.robot_search_margin_cells <= 2.0:
+            raise bad(f"robot_search_margin_cells must lie in 0..2, got {self.robot_search_margin_cells}")
+        if not 1 <= self.marker_candidates <= 16:
+            raise bad(f"marker_candidates must be in 1..16, got {self.marker_candidates}")
         lo, hi = self.marker_separation_cells
         if not 0 < lo < hi <= 2 * self.body_radius_cells:
             raise bad(f"marker_separation_cells must be 0 < min < max <= 2 * body_radius_cells "

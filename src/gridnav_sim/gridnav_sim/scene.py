@@ -479,23 +479,25 @@ class SceneRenderer:
         return float(u), float(v)
 
     def render(self, x: float, y: float, heading: float, obstacles: Iterable[Cell], *,
-               heights: Mapping[Cell, float] | None = None, strays: Sequence[Prism] = (),
+               heights: Mapping[Cell, float] | None = None, colours: Mapping[Cell, Sequence[int]] | None = None,
+               strays: Sequence[Prism] = (),
                hide: str | None = None, camera: PinholeCamera | None = None, draw_robot: bool = True) -> np.ndarray:
         """An RGB frame with the robot centred at (x, y) cells facing ``heading``.
 
         ``heights``: metres per obstacle cell (default: the scene's
-        ``obstacle_height_m``); ``strays``: other objects; ``hide``: ``"front"``
+        ``obstacle_height_m``); ``colours``: RGB per obstacle cell (default:
+        the style's ``obstacle_rgb``); ``strays``: other objects; ``hide``: ``"front"``
         or ``"rear"`` leaves that marker off the plate; ``camera``: another
         camera for this frame, e.g. one on the robot (then ``draw_robot=False``:
         a camera does not see the robot that carries it).
         """
         obstacles = tuple(sorted(tuple(o) for o in obstacles))
-        if self.plan is not None and camera is None and not strays and hide is None and draw_robot \
+        if self.plan is not None and camera is None and not strays and hide is None and draw_robot and not colours \
                 and (not heights or not any(heights.get(o, 0.0) for o in obstacles)):
             return self.plan.render(x, y, heading, obstacles)
         cam = camera or self.camera
         img = self._floor_image(cam).copy()
-        objects = list(self._boxes(obstacles, heights, cam))
+        objects = list(self._boxes(obstacles, heights, cam, colours))
         if draw_robot:
             objects.append(self._robot(x, y, heading, hide, cam))
         objects += [self._prism(p.footprint, p.height_m, p.rgb, cam) for p in strays]
@@ -586,13 +588,15 @@ class SceneRenderer:
             self._floor, self._floor_key = img, cam
         return self._floor
 
-    def _boxes(self, obstacles: tuple, heights: Mapping[Cell, float] | None, cam: PinholeCamera) -> list:
-        key = (obstacles, None if heights is None else tuple(heights.get(o, 0.0) for o in obstacles), cam)
+    def _boxes(self, obstacles: tuple, heights: Mapping[Cell, float] | None, cam: PinholeCamera,
+               colours: Mapping[Cell, Sequence[int]] | None = None) -> list:
+        key = (obstacles, None if heights is None else tuple(heights.get(o, 0.0) for o in obstacles),
+               None if colours is None else tuple(tuple(colours.get(o, ())) for o in obstacles), cam)
         if self._box_cache is None or self._box_cache[0] != key:
             inset = OBSTACLE_INSET_CELLS
-            rgb = self.style.obstacle_rgb
             boxes = []
             for r, c in obstacles:
+                rgb = tuple(colours[(r, c)]) if colours and (r, c) in colours else self.style.obstacle_rgb
                 h = self.scene.obstacle_height_m if heights is None else float(heights.get((r, c), 0.0))
                 foot = np.array([[c + inset, r + inset], [c + 1 - inset, r + inset],
                                  [c + 1 - inset, r + 1 - inset], [c + inset, r + 1 - inset]])
@@ -634,7 +638,7 @@ class SceneRenderer:
                 faces.append(_Face(quad, tuple(int(round(shade * v)) for v in rgb)))
         if c[2] > height_m:
             faces.append(_Face(np.hstack([foot, np.full((len(foot), 1), height_m)]), tuple(int(v) for v in rgb)))
-        return _Object(faces, _distance_to_polygon(c[:2], foot))
+        return _Object(faces, distance_to_polygon(c[:2], foot))
 
     def _fill(self, img: np.ndarray, face: _Face, cam: PinholeCamera) -> None:
         pts = _clip_near(cam.to_camera(face.points))
@@ -677,7 +681,7 @@ def _signed_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
-def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
+def distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
     """Distance from a point to a convex polygon (0 inside it)."""
     a, b = poly, np.roll(poly, -1, axis=0)
     ab = b - a
