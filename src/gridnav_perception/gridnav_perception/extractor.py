@@ -7,11 +7,13 @@ camera works as well as the renderer's straight-down one.
 
 One frame costs two small warps instead of any full-frame work:
 
-1. the whole arena, and ``robot_search_margin_cells`` around it, is warped to
-   a canonical top-down image of a few pixels per cell
-   (``grid_pixels_per_cell``); green obstacles are counted per cell of the
-   arena there, and the red (front) and blue (rear) markers are found
-   coarsely, in the margin too (a robot at the border overhangs it);
+1. the whole arena is warped to a canonical top-down image of a few pixels
+   per cell (``grid_pixels_per_cell``); green obstacles are counted per cell
+   there, and the red (front) and blue (rear) markers are found coarsely. If
+   no robot is found there, the search is repeated on the arena and
+   ``robot_search_margin_cells`` around it (a robot at the border overhangs
+   it; its raised plate, seen at an angle, leans outwards), so only such
+   frames pay for the larger image;
 2. for each plausible pair of a red and a blue blob (up to
    ``marker_candidates`` of each colour, their distance about the markers'),
    a patch of about one cell around the pair is warped at a finer scale
@@ -106,13 +108,11 @@ class GridExtractor:
         self.image_to_cell = np.linalg.inv(self.cell_to_image)  # for tools that map pixels back to cells
         g = cfg.grid_pixels_per_cell
         self._grid_size = (spec.cols * g, spec.rows * g)  # (width, height), as OpenCV wants
+        self._grid_map = self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0)
         # The search image: the arena and a margin of m canonical pixels around it.
         m = self._margin_px = int(round(cfg.robot_search_margin_cells * g))
         self._search_size = (spec.cols * g + 2 * m, spec.rows * g + 2 * m)
         self._search_map = self.cell_to_image @ _pixels_to_cells(g, -m / g, -m / g)
-        # With a margin, what lies beyond the frame is black, not copies of its edge: a marker cut
-        # by the frame's edge must not be smeared out into the margin.
-        self._search_border = cv2.BORDER_CONSTANT if m else cv2.BORDER_REPLICATE
         p = cfg.pose_pixels_per_cell
         # The pose patch reaches past the body, so markers are whole even if the coarse centre is off.
         self._patch_half = 1.25 * cfg.body_radius_cells
@@ -133,9 +133,14 @@ class GridExtractor:
         """The state and pose a BGR uint8 frame shows, or ``None`` when the robot is not found."""
         frame, to_hsv = self._readable(frame)
         spec = self.spec
-        search = cv2.cvtColor(self._warp_search(frame), to_hsv)
-        hsv = self._arena_part(search)
-        pose = self._find_robot(frame, to_hsv, search, cv2.mean(hsv)[2])
+        hsv = cv2.cvtColor(self._warp_grid(frame), to_hsv)
+        arena_value = cv2.mean(hsv)[2]
+        pose = self._find_robot(frame, to_hsv, hsv, 0, arena_value)
+        if pose is None and self._margin_px:
+            # Not in the arena: search the margin too (the arena once more, and around it). Only
+            # frames without a robot inside pay for the larger image.
+            search = cv2.cvtColor(self._warp_search(frame), to_hsv)
+            pose = self._find_robot(frame, to_hsv, search, self._margin_px, arena_value)
         if pose is None:
             return None
         row, col = pose.cell
@@ -156,7 +161,7 @@ class GridExtractor:
         """(rows, cols) share of obstacle green per cell, of the pixels a robot at ``pose`` leaves
         in view (all pixels without a pose): what ``obstacle_min_fraction`` is compared with."""
         frame, to_hsv = self._readable(frame)
-        return self._green_fractions(self._arena_part(cv2.cvtColor(self._warp_search(frame), to_hsv)), pose)
+        return self._green_fractions(cv2.cvtColor(self._warp_grid(frame), to_hsv), pose)
 
     def canonical_view(self, frame: np.ndarray, pixels_per_cell: int | None = None) -> np.ndarray:
         """The frame warped to the canonical top-down image the extractor segments (BGR), or to
@@ -164,7 +169,7 @@ class GridExtractor:
         frame, to_hsv = self._readable(frame)
         g = pixels_per_cell or self.config.grid_pixels_per_cell
         if g == self.config.grid_pixels_per_cell:
-            grid = self._arena_part(self._warp_search(frame))
+            grid = self._warp_grid(frame)
         else:
             grid = cv2.warpPerspective(frame, self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0),
                                        (self.spec.cols * g, self.spec.rows * g),
@@ -186,20 +191,25 @@ class GridExtractor:
             return frame[:, :, ::-1], cv2.COLOR_RGB2HSV
         return frame, cv2.COLOR_BGR2HSV
 
+    def _warp_grid(self, frame: np.ndarray) -> np.ndarray:
+        """The canonical top-down image of the arena."""
+        return cv2.warpPerspective(frame, self._grid_map, self._grid_size,
+                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+
     def _warp_search(self, frame: np.ndarray) -> np.ndarray:
-        """The canonical top-down image of the arena and the search margin around it."""
+        """The canonical top-down image of the arena and the search margin around it. What lies
+        beyond the frame is black, not copies of its edge: a marker cut by the frame's edge must
+        not be smeared out into the margin."""
         return cv2.warpPerspective(frame, self._search_map, self._search_size,
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=self._search_border)
+                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+                                   borderValue=0)
 
-    def _arena_part(self, search: np.ndarray) -> np.ndarray:
-        """The arena's own pixels of a search image (a view, no copy)."""
-        m, (w, h) = self._margin_px, self._grid_size
-        return search[m:m + h, m:m + w] if m else search
-
-    def _find_robot(self, frame: np.ndarray, to_hsv: int, search: np.ndarray, arena_value: float) -> Pose | None:
-        """The marker pair that is the robot: coarse candidates in the search image, each checked in a fine patch."""
+    def _find_robot(self, frame: np.ndarray, to_hsv: int, search: np.ndarray, m: int,
+                    arena_value: float) -> Pose | None:
+        """The marker pair that is the robot: coarse candidates in a canonical HSV image whose arena
+        starts ``m`` pixels in, each pair checked in a fine patch."""
         cfg = self.config
-        g, m, k = cfg.grid_pixels_per_cell, self._margin_px, cfg.marker_candidates
+        g, k = cfg.grid_pixels_per_cell, cfg.marker_candidates
         fronts = _blobs(self._front.mask(search), self._min_marker_px_grid, k)
         rears = _blobs(self._rear.mask(search), self._min_marker_px_grid, k)
         if not fronts or not rears:

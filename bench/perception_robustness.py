@@ -1,0 +1,254 @@
+"""Perception against webcam conditions: seeded 3-D views of random layouts, read back and held against the truth.
+
+    .venv/bin/python bench/perception_robustness.py [--frames N] [--seed S] [--conditions A,B] [--out PATH]
+
+For each condition of :data:`gridnav_sim.physical.webcam.CONDITIONS` (the
+``base`` webcam and one change each), ``--frames`` random layouts are drawn
+(seeded, ``dynamic-dynamic`` scenario, 1-8 obstacles), rendered by the pinhole
+scene renderer at 640x512, passed through the camera model, and read by
+``GridExtractor`` given the four floor corners as a user clicks them (their
+projections in the picture, lens distortion included). A state is *exact* when
+it equals ``GridSpec.encode(cell that holds the robot's centre, obstacle
+cells)``: the sim's own truth (``Arena.state``, ``/sim/grid_state``), the rule
+the tests hold perception to; *wrong* when it differs; *no state* when
+perception finds no robot.
+
+Two perceptions read every frame: today's defaults (``config/perception.yaml``)
+and the one before the margin search and the pair choice
+(``robot_search_margin_cells: 0``, ``marker_candidates: 1``), so the table
+says what they changed, and their frame times are measured in the same run on
+the same frames (OpenCV on one thread; rendering is not timed).
+
+Writes docs/results/perception.md (or ``--out``; ``-`` for none): the table,
+the command and the machine. Intervals are Wilson 95% score intervals; a goal
+counts as met on the point estimate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from gridnav_core.gridworld import GridSpec
+from gridnav_perception.extractor import GridExtractor
+from gridnav_perception.settings import PerceptionConfig
+from gridnav_sim.physical.webcam import CONDITIONS, WebcamScenes
+
+ROOT = Path(__file__).resolve().parents[1]
+BEFORE = {"robot_search_margin_cells": 0.0, "marker_candidates": 1}   # perception before this benchmark's issue
+VARIANTS = {"now": {}, "before": BEFORE}
+
+
+@dataclass
+class Tally:
+    """What one perception made of one condition's frames."""
+
+    outcomes: list = field(default_factory=list)      # "exact" | "wrong" | "none", per frame
+    fp_frames: int = 0          # frames with a state that has an obstacle bit where there is none
+    fn_frames: int = 0          # ... that misses an obstacle
+    fp_cells: int = 0
+    fn_cells: int = 0
+    cell_right: int = 0         # frames with a state whose agent cell is the true one
+    position: list = field(default_factory=list)     # cells, frames with a state
+    heading: list = field(default_factory=list)      # degrees, frames with a state
+    seconds: list = field(default_factory=list)      # extract() time, every frame
+
+    def count(self, what: str) -> int:
+        return sum(o == what for o in self.outcomes)
+
+    @property
+    def found(self) -> int:
+        return len(self.outcomes) - self.count("none")
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def rate(k: int, n: int) -> str:
+    lo, hi = wilson(k, n)
+    return f"{100 * k / n:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def angle_error(a: float, b: float) -> float:
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec) -> str:
+    bgr = frame.bgr
+    start = time.perf_counter()
+    detection = extractor.extract(bgr)
+    tally.seconds.append(time.perf_counter() - start)
+    if detection is None:
+        tally.outcomes.append("none")
+        return "none"
+    truth = spec.encode(frame.agent, frame.obstacles, np.uint8)
+    outcome = "exact" if np.array_equal(detection.state, truth) else "wrong"
+    tally.outcomes.append(outcome)
+    fp = set(detection.obstacles) - set(frame.obstacles)
+    fn = set(frame.obstacles) - set(detection.obstacles)
+    tally.fp_frames += bool(fp)
+    tally.fn_frames += bool(fn)
+    tally.fp_cells += len(fp)
+    tally.fn_cells += len(fn)
+    tally.cell_right += tuple(detection.cell) == tuple(frame.agent)
+    x, y, heading = frame.pose
+    tally.position.append(math.hypot(detection.pose.x - x, detection.pose.y - y))
+    tally.heading.append(math.degrees(angle_error(detection.pose.heading, heading)))
+    return outcome
+
+
+def run(conditions: list[str], frames: int, seed: int) -> dict:
+    spec = GridSpec.from_config()
+    results = {}
+    for index, name in enumerate(conditions):
+        scenes = WebcamScenes(spec, name, seed=seed * 1000 + list(CONDITIONS).index(name))
+        tallies = {v: Tally() for v in VARIANTS}
+        new_wrong = 0     # frames wrong now that were not wrong before
+        started = time.perf_counter()
+        for _ in range(frames):
+            frame = scenes.draw()
+            corners = frame.corners.ravel().tolist()
+            outcome = {}
+            for variant, overrides in VARIANTS.items():
+                config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
+                                                    arena_corners=corners, **overrides)
+                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec)
+            new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
+        results[name] = (tallies, new_wrong)
+        t = tallies["now"]
+        print(f"{name:20s} {frames} frames in {time.perf_counter() - started:.0f} s: exact {t.count('exact')}, "
+              f"wrong {t.count('wrong')}, no state {t.count('none')} (before: exact {tallies['before'].count('exact')}"
+              f", wrong {tallies['before'].count('wrong')}, no state {tallies['before'].count('none')}); "
+              f"new wrong {new_wrong}", flush=True)
+    return results
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown processor"
+
+
+def pct(values, q) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
+
+
+def report(results: dict, frames: int, command: str, load: float) -> str:
+    machine = (f"{platform.machine()}, {cpu_name()}, {os.cpu_count()} logical CPUs, {platform.system()} "
+               f"{platform.release()}, Python {platform.python_version()}, OpenCV {cv2.__version__}")
+    lines = ["# Perception under webcam conditions", "",
+             "What `GridExtractor` (gridnav_perception) reads from 3-D webcam views of the arena, held against the "
+             "truth. Written by `bench/perception_robustness.py` (`make bench`); the method is in its docstring and "
+             "docs/perception.md. Each condition's frames are seeded layouts of the hardest scenario (1-8 "
+             "obstacles), rendered at 640x512 by `gridnav_sim.scene` and passed through the camera model "
+             "(`gridnav_sim.physical.webcam`); perception is given the four floor corners as a user clicks them.",
+             "",
+             "| | |", "|---|---|",
+             f"| command | `{command}` |",
+             f"| machine | {machine} |",
+             f"| load average (1 min) at start | {load:.2f} (a shared machine: frame times are noisy) |",
+             f"| date | {datetime.datetime.now().astimezone().isoformat(timespec='seconds')} |",
+             f"| frames | {frames} per condition |",
+             "", "## Conditions", "", "| condition | settings |", "|---|---|"]
+    lines += [f"| {name} | {CONDITIONS[name]} |" for name in results]
+    lines += ["", "## Today's perception (config/perception.yaml)", "",
+              "Exact, wrong and no state: % of frames [95% interval]. Obstacle FP/FN: % of frames with a state "
+              "that have an obstacle bit too many / too few. Agent cell: % of frames with a state whose agent "
+              "cell is the true one. Position (cells) and heading (degrees) errors over frames with a state. "
+              "Frame time: `extract()` on one thread, p95.", "",
+              "| condition | exact % | wrong % | no state % | obstacle FP % | obstacle FN % | agent cell % | "
+              "position median / p95 | heading median / p95 | frame ms p95 |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, (tallies, _) in results.items():
+        t, n = tallies["now"], frames
+        found = max(t.found, 1)
+        lines.append(
+            f"| {name} | {rate(t.count('exact'), n)} | {rate(t.count('wrong'), n)} | {rate(t.count('none'), n)} | "
+            f"{100 * t.fp_frames / found:.1f} | {100 * t.fn_frames / found:.1f} | {100 * t.cell_right / found:.1f} | "
+            f"{pct(t.position, 50):.3f} / {pct(t.position, 95):.3f} | {pct(t.heading, 50):.1f} / "
+            f"{pct(t.heading, 95):.1f} | {1000 * pct(t.seconds, 95):.2f} |")
+    lines += ["", "## Before and after the margin search and the pair choice", "",
+              "`before`: the same perception with `robot_search_margin_cells: 0` and `marker_candidates: 1` (the "
+              "arena only, the largest red and blue blobs), on the same frames in the same run. *New wrong*: frames "
+              "wrong now that were not wrong before.", "",
+              "| condition | exact % before → now | wrong % before → now | no state % before → now | new wrong | "
+              "frame ms median before → now | frame ms p95 before → now |",
+              "|---|---|---|---|---|---|---|"]
+    for name, (tallies, new_wrong) in results.items():
+        b, t, n = tallies["before"], tallies["now"], frames
+        lines.append(
+            f"| {name} | {100 * b.count('exact') / n:.1f} → {100 * t.count('exact') / n:.1f} | "
+            f"{100 * b.count('wrong') / n:.1f} → {100 * t.count('wrong') / n:.1f} | "
+            f"{100 * b.count('none') / n:.1f} → {100 * t.count('none') / n:.1f} | {new_wrong} | "
+            f"{1000 * pct(b.seconds, 50):.2f} → {1000 * pct(t.seconds, 50):.2f} | "
+            f"{1000 * pct(b.seconds, 95):.2f} → {1000 * pct(t.seconds, 95):.2f} |")
+    lines += ["", "## Goals", ""]
+    goals = []
+    if "robot at the border" in results:
+        tallies, new_wrong = results["robot at the border"]
+        k = tallies["now"].count("none")
+        met = k / frames <= 0.01 and new_wrong == 0
+        goals.append(f"- **The arena's edge** (robot at the border: no state at most 1%, no new wrong states): "
+                     f"no state {rate(k, frames)}%, {new_wrong} new wrong states: **{'met' if met else 'not met'}**.")
+    if "look-alikes" in results:
+        tallies, _ = results["look-alikes"]
+        k, w = tallies["now"].count("none"), tallies["now"].count("wrong")
+        met = k / frames <= 0.01 and w == 0
+        goals.append(f"- **Look-alike colours** (no state at most 1%, no wrong state): no state {rate(k, frames)}%, "
+                     f"{w} wrong states: **{'met' if met else 'not met'}**.")
+    lines += goals or ["(the goals' conditions were not run)"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=400, help="frames (layouts) per condition")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--conditions", default=",".join(CONDITIONS),
+                        help="comma-separated conditions (default: all): " + ", ".join(CONDITIONS))
+    parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "perception.md"),
+                        help="markdown file to write ('-' for none)")
+    args = parser.parse_args(argv)
+    conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    unknown = [c for c in conditions if c not in CONDITIONS]
+    if unknown or args.frames < 1:
+        parser.error(f"unknown conditions {unknown}; expected some of {', '.join(CONDITIONS)}" if unknown
+                     else "--frames must be at least 1")
+    cv2.setNumThreads(1)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    results = run(conditions, args.frames, args.seed)
+    command = "python bench/perception_robustness.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    text = report(results, args.frames, command.strip(), load)
+    if args.out != "-":
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+        print(f"wrote {out}")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
