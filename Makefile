@@ -2,7 +2,8 @@
 #   make run    set up .venv if needed, then run the main job
 #   make test   set up .venv if needed, then run the whole test suite
 #   make test-ray  also install Ray (requirements-ray.txt), then run the Ray test (test_ray/)
-#   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md)
+#   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md and
+#               docs/results/perception.md)
 
 PYTHON ?= python3
 VENV   := .venv
@@ -44,6 +45,7 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-bench.txt
 	$(PY) bench/sim_throughput.py
 	$(PY) bench/perception_fps.py
+	$(PY) bench/perception_robustness.py
 	$(PY) bench/loop_latency.py
 	$(PY) bench/loop_latency.py --modes separate --fastdds-profile config/fastdds.xml
 	$(PY) bench/learning.py

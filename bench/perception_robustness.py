@@ -90,11 +90,14 @@ def angle_error(a: float, b: float) -> float:
     return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
 
 
-def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec) -> str:
+def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec, repeats: int) -> str:
     bgr = frame.bgr
-    start = time.perf_counter()
-    detection = extractor.extract(bgr)
-    tally.seconds.append(time.perf_counter() - start)
+    best = math.inf
+    for _ in range(repeats):   # the machine is shared: a frame's least disturbed reading is its time
+        start = time.perf_counter()
+        detection = extractor.extract(bgr)
+        best = min(best, time.perf_counter() - start)
+    tally.seconds.append(best)
     if detection is None:
         tally.outcomes.append("none")
         return "none"
@@ -114,7 +117,7 @@ def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec) -> str:
     return outcome
 
 
-def run(conditions: list[str], frames: int, seed: int) -> dict:
+def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict:
     spec = GridSpec.from_config()
     results = {}
     for index, name in enumerate(conditions):
@@ -129,7 +132,7 @@ def run(conditions: list[str], frames: int, seed: int) -> dict:
             for variant, overrides in VARIANTS.items():
                 config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
                                                     arena_corners=corners, **overrides)
-                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec)
+                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec, repeats)
             new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
         results[name] = (tallies, new_wrong)
         t = tallies["now"]
@@ -176,7 +179,7 @@ def report(results: dict, frames: int, command: str, load: float) -> str:
               "Exact, wrong and no state: % of frames [95% interval]. Obstacle FP/FN: % of frames with a state "
               "that have an obstacle bit too many / too few. Agent cell: % of frames with a state whose agent "
               "cell is the true one. Position (cells) and heading (degrees) errors over frames with a state. "
-              "Frame time: `extract()` on one thread, p95.", "",
+              "Frame time: `extract()` on one thread (best of the frame's readings), p95 over frames.", "",
               "| condition | exact % | wrong % | no state % | obstacle FP % | obstacle FN % | agent cell % | "
               "position median / p95 | heading median / p95 | frame ms p95 |",
               "|---|---|---|---|---|---|---|---|---|---|"]
@@ -225,6 +228,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400, help="frames (layouts) per condition")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="readings of each frame; the fastest is its time")
     parser.add_argument("--conditions", default=",".join(CONDITIONS),
                         help="comma-separated conditions (default: all): " + ", ".join(CONDITIONS))
     parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "perception.md"),
@@ -237,7 +241,7 @@ def main(argv=None) -> int:
                      else "--frames must be at least 1")
     cv2.setNumThreads(1)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
-    results = run(conditions, args.frames, args.seed)
+    results = run(conditions, args.frames, args.seed, max(1, args.repeats))
     command = "python bench/perception_robustness.py " + " ".join(argv if argv is not None else sys.argv[1:])
     text = report(results, args.frames, command.strip(), load)
     if args.out != "-":

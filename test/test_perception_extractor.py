@@ -251,6 +251,9 @@ def test_bad_frames_raise_value_errors_naming_the_problem(frame, error):
     (dict(grid_pixels_per_cell=2), "grid_pixels_per_cell must be in 4..64"),
     (dict(body_min_fraction=0.0), "body_min_fraction must lie in \\(0, 1\\]"),
     (dict(image_width="640"), "image_width must be an integer, got '640'"),
+    (dict(robot_search_margin_cells=3.0), "robot_search_margin_cells must lie in 0..2"),
+    (dict(marker_candidates=0), "marker_candidates must be in 1..16"),
+    (dict(marker_candidates=2.5), "marker_candidates must be an integer"),
 ])
 def test_bad_configuration_is_refused_by_name(override, error):
     with pytest.raises(ConfigError, match=error):

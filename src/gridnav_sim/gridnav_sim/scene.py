@@ -166,7 +166,10 @@ class PinholeCamera:
     """A :class:`Lens` at a place: ``position`` (metres, world frame) and ``axes``.
 
     ``axes`` are three unit vectors in world coordinates: the image's right, the
-    image's down and the optical axis (a right-handed camera frame as OpenCV's).
+    image's down and the optical axis (the camera frame of OpenCV). The arena's
+    world frame (x east, y south, z up) is left-handed, so for OpenCV's pose
+    functions (``solvePnP``, ``projectPoints``) negate z: world ``(x, y, -z)``
+    and rotation ``rotation @ diag(1, 1, -1)`` are a right-handed pair.
     """
 
     lens: Lens
