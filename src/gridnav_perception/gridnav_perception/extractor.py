@@ -318,9 +318,25 @@ def _pixels_to_cells(pixels_per_cell: int, x0: float, y0: float) -> np.ndarray:
     return np.array([[s, 0.0, x0 + 0.5 * s], [0.0, s, y0 + 0.5 * s], [0.0, 0.0, 1.0]])
 
 
+def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats`` (8-connected) of a mask: (labels incl. background, stats, centroids).
+
+    Labelled on the bounding box of the mask's pixels only, the same components
+    at a fraction of the cost (a marker covers a few dozen of the canonical
+    image's 20 000 pixels; labelling all of them took most of a frame's time).
+    """
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0 or h == 0:
+        return 1, np.zeros((1, 5), np.int32), np.zeros((1, 2))
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask[y:y + h, x:x + w], connectivity=8)
+    centroids[:, 0] += x
+    centroids[:, 1] += y
+    return n, stats, centroids
+
+
 def _blobs(mask: np.ndarray, min_pixels: float, most: int) -> list[tuple[float, float]]:
     """Centroids (u, v) of the ``most`` largest 8-connected blobs of a mask with ``min_pixels`` or more."""
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, stats, centroids = _components(mask)
     if n < 2:
         return []
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -331,7 +347,7 @@ def _blobs(mask: np.ndarray, min_pixels: float, most: int) -> list[tuple[float, 
 def _largest_blob_near(mask: np.ndarray, min_pixels: float, at: tuple[float, float],
                        reach: float) -> tuple[float, float] | None:
     """Centroid of the largest blob (``min_pixels`` or more) whose centroid lies within ``reach`` of ``at``."""
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, stats, centroids = _components(mask)
     best, best_area = None, min_pixels - 1
     for i in range(1, n):
         area = stats[i, cv2.CC_STAT_AREA]
@@ -343,7 +359,7 @@ def _largest_blob_near(mask: np.ndarray, min_pixels: float, at: tuple[float, flo
 
 def _largest_blob(mask: np.ndarray, min_pixels: float) -> tuple[float, float] | None:
     """Centroid (u, v) of the largest 8-connected blob of a mask, if it has ``min_pixels``."""
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, stats, centroids = _components(mask)
     if n < 2:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]

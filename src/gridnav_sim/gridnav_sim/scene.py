@@ -151,7 +151,7 @@ class Lens:
                 scale = np.where(rd > 0, r / np.maximum(rd, 1e-12), 1.0)
                 xd, yd = xd * scale, yd * scale
             cached = (xd, yd)
-            if len(_NORMALIZED) >= 8:
+            if len(_NORMALIZED) >= 4:   # a few lenses (5 MB each at 640x512)
                 _NORMALIZED.pop(next(iter(_NORMALIZED)))
             _NORMALIZED[key] = cached
         return cached
