@@ -27,7 +27,7 @@ def bgr(rgb):
     return np.ascontiguousarray(rgb[:, :, ::-1])
 
 
-def outcomes(condition, seed, **overrides):
+def outcomes(condition, seed):
     """(outcome now, outcome with the search of before) per frame: exact | wrong | none."""
     scenes = WebcamScenes(SPEC, condition, seed=seed)
     result = []
