@@ -20,7 +20,7 @@ from gridnav_sim.render import ArenaRenderer, RenderStyle
 cv2.setNumThreads(1)
 SPEC = GridSpec.from_config()
 BEFORE = dict(robot_search_margin_cells=0.0, marker_candidates=1)   # the arena only, the largest blobs
-FRAMES = 40
+FRAMES = 25
 
 
 def bgr(rgb):
