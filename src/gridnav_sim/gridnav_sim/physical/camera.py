@@ -124,10 +124,21 @@ class FrameEffects:
         return bool(self.gradient or self.vignetting or (self.glare_peak and self.glare_fwhm_px))
 
 
+_GRIDS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _pixel_grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """(v, u) pixel coordinates of an h x w frame, float32, cached per size."""
+    if (h, w) not in _GRIDS:
+        _GRIDS.clear()
+        _GRIDS[(h, w)] = tuple(np.mgrid[0:h, 0:w].astype(np.float32))
+    return _GRIDS[(h, w)]
+
+
 def _lit(frame: np.ndarray, e: FrameEffects) -> np.ndarray:
     """The scene's light across the frame: a gain (gradient, vignetting) and an additive glare spot."""
     h, w = frame.shape[:2]
-    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    v, u = _pixel_grid(h, w)
     du, dv = (u - w / 2.0) / (w / 2.0), (v - h / 2.0) / (h / 2.0)
     a = math.radians(e.gradient_deg)
     gain = 1.0 + e.gradient * (math.cos(a) * du + math.sin(a) * dv)
@@ -169,6 +180,7 @@ class CameraModel:
         self.brightness = 0.0
         self.contrast = 1.0
         self._bank: np.ndarray | None = None
+        self._unit_bank: np.ndarray | None = None    # for FrameEffects.noise_sigma
         self.last = FrameInfo(0.0, 1.0, None)
 
     def _noise_bank(self, shape) -> np.ndarray:
@@ -224,7 +236,12 @@ class CameraModel:
             out = cv2.add(out, bank[k, dy:dy + h, dx:dx + w], dtype=cv2.CV_8U)
         if effects is not None:
             if effects.noise_sigma > 0:
-                noise = self._rng.standard_normal(out.shape, dtype=np.float32) * np.float32(effects.noise_sigma)
+                # as the sensor noise above: a random window of noise drawn once (unit sd, float)
+                h, w, ch = out.shape
+                if self._unit_bank is None or self._unit_bank.shape != (h + _PAD, w + _PAD, ch):
+                    self._unit_bank = self._rng.standard_normal((h + _PAD, w + _PAD, ch), dtype=np.float32)
+                dy, dx = (int(v) for v in self._rng.integers(0, _PAD + 1, 2))
+                noise = self._unit_bank[dy:dy + h, dx:dx + w] * np.float32(effects.noise_sigma)
                 out = np.clip(out + noise + 0.5, 0, 255).astype(np.uint8)
             out = _processed(out, effects)
         if out is frame:

@@ -88,7 +88,7 @@ class WebcamScenes:
         self.cell_m = float(cfg["arena"]["cell_size_m"])
         self.footprint_cells = float(cfg["robot"]["footprint_radius_m"]) / self.cell_m
         root = np.random.SeedSequence(seed)
-        layout_seed, self._seed = root.spawn(2)
+        layout_seed, self._seed, camera_seed = root.spawn(3)
         self._rng = np.random.default_rng(self._seed)
         self._layouts = LayoutSampler(spec, "dynamic-dynamic", "random",
                                       episode_seed=int(layout_seed.generate_state(1)[0]))
@@ -96,6 +96,9 @@ class WebcamScenes:
         self.scene = SceneStyle.from_config(cfg, obstacle_height_m=0.0, plate_height_m=0.10)
         self._view = OverheadView.from_config(cfg)
         self._renderer: SceneRenderer | None = None
+        # no noise of its own: the effects carry each frame's (a noise bank, a random window a frame)
+        self._camera = CameraModel(CameraNoise(noise_sigma=0.0, blur_sigma_px=0.0, brightness_sd=0.0, contrast_sd=0.0,
+                                               drift_time_s=1.0, marker_miss_prob=0.0), seed=camera_seed)
         self.frames = 0
 
     def draw(self) -> WebcamFrame:
@@ -122,10 +125,7 @@ class WebcamScenes:
         clean = renderer.render(x, y, heading, obstacles, heights=heights, colours=colours, strays=strays,
                                 camera=camera)
         effects = self._effects(changes, renderer, camera, x, y)
-        model = CameraModel(CameraNoise(noise_sigma=0.0, blur_sigma_px=0.0, brightness_sd=0.0, contrast_sd=0.0,
-                                        drift_time_s=1.0, marker_miss_prob=0.0),
-                            seed=np.random.SeedSequence(entropy=self._seed.entropy, spawn_key=(1, self.frames)))
-        rgb = model.apply(clean, effects=effects)
+        rgb = self._camera.apply(clean, effects=effects)
         self.frames += 1
         agent = (min(max(math.floor(y), 0), spec.rows - 1), min(max(math.floor(x), 0), spec.cols - 1))
         settings = dict(changes, height_m=view.height_m, tilt_deg=view.tilt_deg, k1=view.k1, margin_px=margin,
