@@ -48,7 +48,7 @@ bench: $(STAMP)
 	$(PY) bench/perception_robustness.py
 	$(PY) bench/loop_latency.py
 	$(PY) bench/loop_latency.py --modes separate --fastdds-profile config/fastdds.xml
-	$(PY) bench/loop_latency.py --modes separate --fastdds-profile builtin
+	$(PY) bench/transport_profiles.py
 	$(PY) bench/learning.py
 	$(PY) bench/paper_preset_time.py
 	$(PY) bench/collect.py

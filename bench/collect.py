@@ -7,7 +7,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 ORDER = ["sim.md", "perception.md", "learning.md", "paper_preset_time.md", "loop_latency.md", "loop_latency_profile.md",
-         "loop_latency_builtin.md"]
+         "transport_profiles.md"]
 
 
 def main() -> int:

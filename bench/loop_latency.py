@@ -231,7 +231,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
                          "allowed; the agent stopped acting (is its policy or tracker waiting on something?)")
     ms = np.array(latencies[5:]) * 1e3   # the first few include discovery and warm-up
     hop_ms = np.median(np.array(hops[5:]) * 1e3, axis=0)
-    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late,
+    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late, "ms": ms.tolist(),
             "hops": hop_ms.tolist(), "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
             "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
@@ -256,6 +256,7 @@ def main() -> int:
                              "memory); writes docs/bench/loop_latency_profile.md instead. 'builtin': Fast DDS's own "
                              "transports on every interface, as before gridnav's localhost profile "
                              "(docs/bench/loop_latency_builtin.md)")
+    parser.add_argument("--raw-json", metavar="FILE", help=argparse.SUPPRESS)   # bench/transport_profiles.py's chunks
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         if args.fastdds_profile == "builtin":   # a default profile that changes nothing: Fast DDS's own transports
@@ -275,6 +276,9 @@ def main() -> int:
                 print(f"{res['size']} {res['mode']}: {res['samples']} samples, median {res['median']:.1f} ms, "
                       f"p95 {res['p95']:.1f} ms, p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
                       + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
+    if args.raw_json:   # one chunk of an interleaved comparison: the samples, no document
+        Path(args.raw_json).write_text(json.dumps(results))
+        return 0
     modes = " ".join(args.modes)
     profile = f" --fastdds-profile {args.fastdds_profile}" if args.fastdds_profile else ""
     builtin = args.fastdds_profile == "builtin"
