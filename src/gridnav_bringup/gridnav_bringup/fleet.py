@@ -395,13 +395,15 @@ def wait_until_ready(referees: dict, graphs: dict, learner, timeout: float) -> N
 
 
 def block_row(test: list, trained: int, train_wall: float, secs: float, frozen: str) -> dict:
-    outcomes = [r["outcome"] for r in test]
+    # An aborted episode (a fault cut it off: a frozen or dead bridge) is counted apart, never scored.
+    outcomes = [r["outcome"] for r in test if r["outcome"] != ifc.ABORTED]
     versions = sorted({r["weights_version"] for r in test if r["weights_version"] is not None})
     n = max(1, len(outcomes))
     return {"trained": trained, "train_wall_s": round(train_wall, 1), "test_wall_s": round(secs, 1),
             "episodes": len(outcomes), "accuracy": outcomes.count("success") / n,
             "collision": outcomes.count("collision") / n, "timeout": outcomes.count("timeout") / n,
-            "stuck": outcomes.count("stuck"), "weights_versions": versions, "learner_said": frozen}
+            "stuck": outcomes.count("stuck"), "aborted": len(test) - len(outcomes),
+            "weights_versions": versions, "learner_said": frozen}
 
 
 def report_block(tag: str, row: dict) -> None:
