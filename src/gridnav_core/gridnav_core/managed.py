@@ -79,6 +79,15 @@ class ManagedNode(LifecycleNode):
         """From any state: stop and let everything go."""
         self.cleanup()
 
+    def say_unconfigured(self) -> None:
+        """The node's first line, from its constructor: what it waits for. (Also, rclpy's first log line
+        of a process costs tens of milliseconds, inspecting the caller's source: paid here, before the
+        executor and a heartbeat run, not in the first transition.)"""
+        self.get_logger().info(
+            "unconfigured; " + ("configuring and activating itself (autostart)" if self.autostart else
+                                f"waiting to be configured (`ros2 lifecycle set {self.get_fully_qualified_name()} "
+                                "configure`, or bringup)"))
+
     def transitioned(self) -> None:
         """After every transition, made or failed (a subclass updates what it shows, e.g. a status)."""
 

@@ -122,6 +122,9 @@ class FirebirdBridge(ManagedNode):
         self.create_service(ifc.ESTOP.srv_type, ifc.ESTOP.name, self._on_estop)
         publish_diagnostics(self, self.params.diagnostics_period_s, self._report)
         self._update_status()
+        # Said now, before the executor and its heartbeat run: rclpy's first log line of a process
+        # costs tens of milliseconds (it inspects the caller's source), which configure must not add.
+        self.say_unconfigured()
 
     # ------------------------------------------------------------ lifecycle
     def configure(self) -> None:

@@ -84,6 +84,7 @@ class CameraNode(ManagedNode):
         self.create_timer(EVENTS_PERIOD, self._log_events, clock=steady)
         self._fps = diagnostics.RateMeter()
         publish_diagnostics(self, self.params.diagnostics_period_s, self._report)
+        self.say_unconfigured()
 
     # ------------------------------------------------------------ lifecycle
     def configure(self) -> None:
