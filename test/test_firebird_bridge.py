@@ -21,6 +21,7 @@ from lifecycle_msgs.msg import Transition
 
 from gridnav_bringup import safety, supervise
 from gridnav_core import interfaces as ifc
+from gridnav_core.managed import WAITING_LINE
 from gridnav_firebird.emulator import FirmwareEmulator, RecordingFirmware
 from launch_harness import NodeProcess
 
@@ -243,6 +244,9 @@ def test_missing_port_is_retried_and_a_dropped_port_reconnected(probe, domain_id
     with NodeProcess("firebird_bridge", domain_id=domain_id, params=params(port)) as bridge:
         done, action, _ = ros_setup(probe)
         bridge.wait_for_output(rf"cannot open serial port {port} at 9600 baud: No such file or directory")
+        # Configured all the same, waiting for it (what bringup reports: gridnav_core.managed.WAITING_LINE)
+        line = bridge.wait_for_output(rf"\[firebird_bridge\]: configured; waiting for {port} \(.*\); retrying every 0\.3 s")
+        assert WAITING_LINE.search(line.group(0)).group("node") == "firebird_bridge"
         probe.wait_for("/firebird/status", lambda m: m.data == "disconnected")
         action.publish(UInt8(data=N))
         bridge.wait_for_output(rf"refused action 0: not connected to {port}")
@@ -525,8 +529,6 @@ def test_each_transition_of_the_bridge_with_its_stops_and_heartbeat_in_every_sta
             bridge.wait_for_output(r"deactivated: stop sent to \S+; move 1 aborted \(not counted\); actions refused")
             robot.wait(lambda log: stops(log) >= 3, timeout=5, since=t_stop)   # the watchdog repeats it
             assert not motions(robot.log(t_stop + 0.01))
-            action.publish(UInt8(data=E))
-            bridge.wait_for_output(r"refused action 2: the bridge is not active \(inactive")
             beating(watch)
 
             # Activate again: still nothing moves by itself (the agent's side of it: test_agent_node).

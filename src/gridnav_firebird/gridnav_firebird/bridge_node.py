@@ -242,7 +242,7 @@ class FirebirdBridge(ManagedNode):
                       f"(release it with {ifc.ESTOP.name} false)", error=True)
             return
         if not self.active:
-            throttled(self, self._refusals, "inactive", f"refused action {action}: the bridge is not active "
+            throttled(self, self._refusals, self.lifecycle_state, f"refused action {action}: the bridge is not active "
                       f"({self.lifecycle_state}; `ros2 lifecycle set {self.get_fully_qualified_name()} activate`)",
                       error=True)
             return
