@@ -346,6 +346,8 @@ class Bringup:
         self._key_pressed = None   # a guard condition of bringup's node: the stop key was pressed
         self._child_gone = None    # another: a child's output ended (it exited)
         self._estop_client = None
+        self._lifecycle_clients: dict = {}   # node -> its ChangeState client, made before the first transition
+        self._activated: list[tuple[Child, str]] = []   # the managed nodes bringup activated, in order
 
     def say(self, text: str) -> None:
         with self.lock:
@@ -452,30 +454,32 @@ class Bringup:
                      else f"{spec['name']} goes on: its episodes are heard here")
 
     # ------------------------------------------------------------- managed nodes
-    def _managed(self) -> list[tuple[Child, str]]:
-        return [(child, node) for child in self.children for node in child.managed]
-
     def _change_state(self, child: Child, node: str, transition: str, timeout: float) -> str | None:
         """Ask ``node`` (in ``child``) for ``transition``; None once made, else what went wrong, in words."""
+        starting = transition in ("configure", "activate")
+
         def interrupted() -> str | None:
-            if self.stop_reason is not None and transition in ("configure", "activate"):
+            if self.stop_reason is not None and starting:
                 return "bringup is stopping"
             if not child.alive():
                 return f"{child.name} exited with status {child.proc.returncode}"
             if self._stall is not None:
                 return f"{self._stall[0].name} stopped answering"
             return None
-        name = ifc.lifecycle_service(ifc.CHANGE_STATE, node, getattr(self.args, "namespace", ""))
         try:
-            return lifecycle.change_state(self._ros[1], self._ros[2], name, transition, timeout, interrupted)
+            return lifecycle.change_state(self._lifecycle_clients[node], self._ros[2], transition, timeout, interrupted)
         except lifecycle.Refused:
+            if not starting:
+                return "refused (not active: a person deactivated it already?)"
             return child.reason(node, transition, lifecycle.REASON_WAIT) or lifecycle.NO_REASON
 
     def _bring_up_managed(self, timeout: float) -> bool:
         """Configure every managed node, then activate them all (False: one failed, said by node and transition)."""
-        managed = self._managed()
+        managed = [(child, node) for child in self.children for node in child.managed]
         if not managed:
             return True
+        for _, node in managed:
+            self._lifecycle_clients[node] = lifecycle.client(self._ros[1], node, getattr(self.args, "namespace", ""))
         for transition in ("configure", "activate"):
             for child, node in managed:
                 problem = self._change_state(child, node, transition, timeout)
@@ -486,12 +490,15 @@ class Bringup:
                 if transition == "configure" and node in child.waiting:
                     self.say(f"{node} is configured and waits for {child.waiting[node]}; it is activated all the "
                              "same, and acts once that is there")
+                if transition == "activate":
+                    self._activated.append((child, node))
         self.say(f"configured, then activated: {', '.join(node for _, node in managed)}")
         return True
 
     def _deactivate_managed(self, timeout: float) -> None:
-        """Before the SIGINTs: each managed node deactivated, the last started first (the bridge: its stop byte)."""
-        for child, node in reversed(self._managed()):
+        """Before the SIGINTs: each node bringup activated is deactivated, the last started first (the
+        bridge: its stop byte)."""
+        for child, node in reversed(self._activated):
             if not child.alive() or child.process.interrupted:
                 continue
             problem = self._change_state(child, node, "deactivate", timeout)

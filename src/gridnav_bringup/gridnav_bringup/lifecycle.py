@@ -25,10 +25,17 @@ class Refused(Exception):
     """The node answered that the transition failed."""
 
 
-def change_state(node, executor, name: str, transition: str, timeout: float,
+def client(node, managed: str, namespace: str = ""):
+    """A ChangeState client of ``node`` for the managed node ``managed``. bringup makes it once, before
+    the first transition, and keeps it: by the deactivate on the way down discovery has long
+    matched it, so the stop byte is not held up (a new client waits for discovery, up to seconds)."""
+    return node.create_client(ifc.CHANGE_STATE.srv_type, ifc.lifecycle_service(ifc.CHANGE_STATE, managed, namespace))
+
+
+def change_state(client, executor, transition: str, timeout: float,
                  interrupted: Callable[[], str | None]) -> str | None:
-    """Ask for ``transition`` (a label: configure, activate, ...) on the ChangeState service ``name``,
-    spinning ``executor``; None once it is made.
+    """Ask for ``transition`` (a label: configure, activate, ...) over ``client``, spinning ``executor``;
+    None once it is made.
 
     Raises :class:`Refused` when the node answered that it failed; else the text of why it
     could not be asked: no service or no answer within ``timeout`` s, or what ``interrupted()``
@@ -36,29 +43,24 @@ def change_state(node, executor, name: str, transition: str, timeout: float,
     """
     from lifecycle_msgs.msg import Transition
 
-    srv = ifc.CHANGE_STATE.srv_type
-    client = node.create_client(srv, name)
     deadline = time.monotonic() + timeout
-    try:
-        while not client.service_is_ready():
-            why = interrupted()
-            if why is not None:
-                return why
-            if time.monotonic() > deadline:
-                return f"offered no {name} within {timeout:g} s"
-            executor.spin_once(timeout_sec=0.05)
-        future = client.call_async(srv.Request(transition=Transition(label=transition)))
-        while not future.done():
-            why = interrupted()
-            if why is not None:
-                return why
-            if time.monotonic() > deadline:
-                return f"did not answer {name} within {timeout:g} s"
-            executor.spin_once(timeout_sec=0.05)
-        if future.exception() is not None:
-            return f"{name} failed: {future.exception()}"
-        if not future.result().success:
-            raise Refused(transition)
-        return None
-    finally:
-        node.destroy_client(client)
+    while not client.service_is_ready():
+        why = interrupted()
+        if why is not None:
+            return why
+        if time.monotonic() > deadline:
+            return f"offered no {client.srv_name} within {timeout:g} s"
+        executor.spin_once(timeout_sec=0.05)
+    future = client.call_async(ifc.CHANGE_STATE.srv_type.Request(transition=Transition(label=transition)))
+    while not future.done():
+        why = interrupted()
+        if why is not None:
+            return why
+        if time.monotonic() > deadline:
+            return f"did not answer {client.srv_name} within {timeout:g} s"
+        executor.spin_once(timeout_sec=0.01)
+    if future.exception() is not None:
+        return f"{client.srv_name} failed: {future.exception()}"
+    if not future.result().success:
+        raise Refused(transition)
+    return None
