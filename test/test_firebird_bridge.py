@@ -221,7 +221,11 @@ def test_watchdog_stops_while_idle_and_lets_a_long_move_finish(robot, probe, dom
         # At least cmd_timeout apart (the code's rule); late by up to a tick, and more on a loaded machine.
         assert all(timeout - EARLY <= g <= timeout + 0.1 + LATE for g in gaps), gaps
 
-        # A move longer than cmd_timeout is not cut short: its own stop comes after 1.0 s.
+        # A move longer than cmd_timeout is not cut short: its own stop comes after 1.0 s. The action
+        # goes right after a watchdog stop, so the next one (cmd_timeout away) cannot come before it:
+        # the stops above may have piled up while the probe was set up, at any phase of the watchdog.
+        since = time.monotonic()
+        robot.wait(lambda log: log, timeout=3, since=since)
         t0 = time.monotonic()
         action.publish(UInt8(data=N))
         assert_move(robot.wait_move(t0), [("forward", 1.0), ("stop", None)], bridge, 1)
