@@ -18,6 +18,8 @@ from launch_harness import NodeProcess, executable, ros_env
 
 pytestmark = pytest.mark.ros
 SPEC = GridSpec.from_config()
+#: s an agent may take to come up: it loads torch, which on a loaded 2-core machine took over 10 s.
+STARTUP = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +92,7 @@ class Robot:
 def test_infer_mode_acts_once_per_move_like_the_policy(domain_id, probe, policy_file):
     node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
     robot = Robot(probe)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     policy = load_policy(policy_file)
     expected = int(policy.act(SPEC.encode((2, 5), [(3, 3), (6, 2)])[None])[0])
     assert robot.next_action((2, 5), [(3, 3), (6, 2)]) == expected
@@ -118,7 +120,7 @@ def test_train_mode_learns_from_real_transitions_and_checkpoints(domain_id, prob
         "mode": "train", "policy": str(policy_file), "run_dir": str(run_dir), "checkpoint_every": 1,
         "learning_starts": 1, "updates_per_move": 2, "epsilon_start": 0.5})
     robot = Robot(probe)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     robot.next_action((2, 4))
     robot.finish_move()
     robot.next_action((1, 4))     # whatever the agent chose, the pictures show it moving north
@@ -147,7 +149,7 @@ def test_infer_mode_without_a_policy_says_how_to_get_one(domain_id, tmp_path):
 def test_pause_holds_the_robot_between_moves(domain_id, probe, policy_file):
     node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
     robot = Robot(probe)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     robot.next_action((4, 5), [(2, 2)])
     reply = probe.call(ifc.AGENT_PAUSE, request=SetBool.Request(data=True))
     assert reply.success and "paused" in reply.message
@@ -173,7 +175,7 @@ def test_an_emergency_stop_pauses_the_agent_and_its_release_never_moves_the_robo
     robot = Robot(probe)
     status = probe.publisher(ifc.FIREBIRD_STATUS)
     status.publish(String(data=ifc.FIREBIRD_IDLE))
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     probe.wait_for_subscriber(status)
     robot.next_action((4, 5), [(2, 2)])                 # a move under way...
     status.publish(String(data=ifc.FIREBIRD_ESTOP))     # ...and the bridge drops it: no /move_done will come
@@ -200,7 +202,7 @@ def test_an_emergency_stop_pauses_the_agent_and_its_release_never_moves_the_robo
 def test_each_kind_of_bad_grid_state_gets_its_own_line(domain_id, probe, policy_file):
     node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
     robot = Robot(probe)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     good = SPEC.encode((4, 5), [(2, 2)], dtype=np.uint8)
     k = SPEC.bits_per_cell
 
@@ -290,7 +292,7 @@ def test_bad_agent_parameters_are_named(domain_id, tmp_path, param, message, pol
 def test_a_state_of_another_arena_is_refused_per_message_and_the_node_goes_on(domain_id, probe, policy_file):
     node = NodeProcess("agent", domain_id=domain_id, params={"mode": "infer", "policy": str(policy_file)})
     robot = Robot(probe)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     other = UInt8MultiArray()
     other.layout.dim = [MultiArrayDimension(label="rows", size=9, stride=270),
                         MultiArrayDimension(label="cols", size=10, stride=30),
@@ -309,7 +311,7 @@ def test_every_move_goes_out_as_a_transition_record_with_its_q_values(domain_id,
     robot = Robot(probe)
     probe.subscribe(ifc.Q_VALUES)
     probe.subscribe(ifc.TRANSITION)
-    probe.wait_for_subscriber(robot.states)
+    probe.wait_for_subscriber(robot.states, timeout=STARTUP)
     a = robot.next_action((1, 5), [(3, 3)])
     q = probe.wait_for("/agent/q_values")
     assert [d.label for d in q.layout.dim] == ["headings"] and len(q.data) == 8
