@@ -45,6 +45,10 @@ arena:
   # Side of an obstacle block, centred in its cell. 21 cm = 0.84 cells, the
   # green square the renderer draws (render.py insets blocks 0.08 cells).
   obstacle_side_m: 0.21
+  # Height of an obstacle block. Not in the paper; an assumption (a block of
+  # 15 cm stands above the on-board camera's 12 cm, config/onboard.yaml, so
+  # it hides the floor behind it). Only the on-board camera's view uses it.
+  obstacle_height_m: 0.15
   # After a collision the robot is drawn pushed into the obstacle cell it
   # hit, its centre at least this far inside the cell's edges, so that the
   # camera (and so the agent) sees the collision the way the grid world
