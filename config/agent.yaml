@@ -59,3 +59,30 @@ presets:
     # the learner also charges the last move its length, so the shortest path wins the tie.
     charge_goal_move: true
     epsilon: {start: 1.0, end: 0.02, decay_episodes: 250}   # whatever the budget: 500 episodes is the goal
+  onboard:
+    # The fast preset's learner for a robot that sees only what its own camera has shown it
+    # (config/onboard.yaml; docs/agent.md, "The on-board preset"). Its network reads the
+    # on-board state: the fast window with a fourth plane, unseen, so it keeps the window's
+    # any-arena property. It trains in the on-board world (turn, look, drive), learning what
+    # committing to a heading brings from what is known (the simulator as its own model).
+    network: {type: onboard_window, window: [19, 11], rows_behind: 3, hidden: [256, 256], dueling: true}
+    optimizer: adam
+    fused_adam: true
+    loss: huber
+    double: true
+    lr: 0.001
+    gamma: 0.85
+    discount_by_length: true
+    policy_from_target: true
+    target_update: 250          # (unused: the Polyak target below replaces the sync)
+    target_tau: 0.005
+    batch_size: 128
+    buffer_size: 100000
+    learning_starts: 300
+    n_envs: 32
+    updates_per_step: 0.5
+    later_updates: {after_episodes: 1000, updates_per_step: 0.05}
+    grad_clip: 10.0
+    mirror: true
+    charge_goal_move: true
+    epsilon: {start: 1.0, end: 0.02, decay_episodes: 250}

@@ -8,7 +8,7 @@
     scenario: dynamic-dynamic   # fixed-fixed | fixed-dynamic | dynamic-dynamic (Tables II, III, IV)
     obstacles: random           # 2, 4, 6, 8 ... or random (1..8 for every layout)
     episodes: 20000             # training budget in episodes (the paper's "epochs")
-    preset: fast                # learner preset of agent.yaml: paper | fast
+    preset: fast                # learner preset of agent.yaml: paper | fast | onboard
     run_dir: runs/fast          # where policy.pt, checkpoints, metrics.csv, tensorboard/ and accuracy.png go
     seed: 0                     # seeds the learner and the training layouts
     layout_seed: 0              # what the fixed-* scenarios keep fixed
@@ -21,6 +21,8 @@
     tensorboard: true           # write TensorBoard events under run_dir/tensorboard
     progress_interval: 1.0      # seconds between progress messages on /trainer/progress
     diagonal_past_obstacle: ""  # pass | collide: may a diagonal pass an obstacle's corner? "" = gridnav.yaml's (pass)
+    max_obstacles: 0            # obstacles=random draws 1..max_obstacles; 0 = gridnav.yaml's (8); 24 = three
+                                # times the paper's density (the onboard preset's training: docs/results/onboard.md)
     train_sizes: ""             # arenas to train on, "6x8,8x10,..." (rows x cols); "" = gridnav.yaml's only.
                                 # Several sizes need a network that serves any arena (the fast preset's);
                                 # tests stay on gridnav.yaml's arena. Results: docs/results/arena_sizes.md

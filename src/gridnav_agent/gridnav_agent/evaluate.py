@@ -145,3 +145,34 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], spec: GridSpec, scenario: 
     """Play ``n_episodes`` test episodes at once with the greedy ``act``."""
     return summarize(play(act, spec, scenario, obstacles, layout_seed, episode_seed, n_episodes))
 
+
+
+# ------------------------------------------------------------------------- on-board
+def play_onboard(act: Callable[[np.ndarray], np.ndarray], spec: GridSpec, scenario: str, obstacles: int | str,
+                 layout_seed: int, episode_seed: int, n_episodes: int = 1000, state: str = "onboard",
+                 layouts: tuple[np.ndarray, np.ndarray] | None = None, camera=None):
+    """:func:`play` with the on-board camera, under turn, look, drive (:mod:`gridnav_sim.onboard`).
+
+    ``act`` takes the states its policy reads: ``state`` ``onboard`` (rows x cols x 4, what the
+    camera revealed), or ``overhead`` (the 3 bits of a full-knowledge robot, the overhead
+    camera's: the same sequence of turns and drives with every cell known). Returns the
+    :class:`gridnav_sim.onboard.OnboardEpisodes`, which :func:`summarize` and
+    :func:`by_obstacle_count` take as they take :class:`Episodes`.
+    """
+    from gridnav_sim.onboard import OnboardWorld, play as play_world
+
+    if state not in ("onboard", "overhead"):
+        raise ValueError(f"state must be onboard or overhead, got {state!r}")
+    if layouts is not None:
+        n_episodes = len(layouts[0])
+    world = OnboardWorld(spec, n_episodes, scenario, obstacles, layout_seed=layout_seed, episode_seed=episode_seed,
+                         autoreset=False, track_optimal=True, camera=camera, full_knowledge=state == "overhead")
+    if state == "overhead":
+        return play_world(lambda states, headings: act(world.layout.overhead(states)), world, layouts)
+    return play_world(lambda states, headings: act(states), world, layouts)
+
+
+def evaluate_onboard(act: Callable[[np.ndarray], np.ndarray], spec: GridSpec, scenario: str, obstacles: int | str,
+                     layout_seed: int, episode_seed: int, n_episodes: int = 1000, state: str = "onboard") -> EvalResult:
+    """:func:`evaluate` with the on-board camera (:func:`play_onboard`)."""
+    return summarize(play_onboard(act, spec, scenario, obstacles, layout_seed, episode_seed, n_episodes, state))

@@ -3,7 +3,7 @@
     ros2 run gridnav_agent evaluate --policy runs/fast/policy.pt
         [--scenario dynamic-dynamic] [--obstacles random|N] [--episodes 1000] [--seed S]
         [--layout-seed L] [--rows R --cols C] [--device cpu] [--json]
-        [--trajectories DIR [--pictures K]]
+        [--trajectories DIR [--pictures K]] [--onboard] [--max-obstacles M]
 
 Prints the accuracy, collision and timeout rates and the path-cost ratio, and for the random
 obstacle count the same per obstacle count. Scenario, obstacles and seeds default to what the
@@ -11,13 +11,18 @@ policy was trained on (its metadata). Test layouts come from episode seed
 ``seed + TEST_SEED_OFFSET`` (1 000 003), a stream training never draws from; with the default
 ``--seed`` (the policy's training seed) the first of them are the very test episodes the
 trainer scored its evaluations on. ``--trajectories DIR`` writes pictures of K episodes (the first failures,
-up to half, and the first successes) and a contact sheet of them. Exit status: 0, or 2 with
+up to half, and the first successes) and a contact sheet of them. A policy that reads the on-board state
+(the ``onboard`` preset's) plays the on-board camera's turn, look, drive; ``--onboard`` plays an overhead
+policy through the same sequence with every cell known (the full-knowledge reference). ``--max-obstacles M``
+draws the random column's counts from 1..M (24: three times the paper's density; default: what the policy
+was trained on). Exit status: 0, or 2 with
 one line for a bad option, a missing or unreadable policy, or an arena the policy cannot serve.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -28,7 +33,7 @@ from gridnav_core import config as gconfig
 from gridnav_core.gridworld import SCENARIOS, GridSpec
 
 from .checkpoint import CheckpointError
-from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, summarize
+from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, play_onboard, summarize
 
 DEFAULT_PICTURES = 16
 SHEET_COLUMNS = 4
@@ -53,6 +58,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--cols", type=int, help="another arena: columns (with --rows)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    ap.add_argument("--onboard", action="store_true", help="play turn, look, drive (an on-board policy always "
+                    "does; an overhead one then plays it knowing every cell)")
+    ap.add_argument("--max-obstacles", type=int, dest="max_obstacles", metavar="M",
+                    help="the random column draws 1..M obstacles (default: the policy's training range)")
     ap.add_argument("--trajectories", metavar="DIR", help="write trajectory pictures and a contact sheet here")
     ap.add_argument("--pictures", type=int, metavar="K", help=f"episodes to draw (default {DEFAULT_PICTURES})")
     # ros2 run may hand over --ros-args; this command takes no ROS arguments.
@@ -65,6 +74,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error("--pictures needs --trajectories DIR")
     if args.pictures is not None and args.pictures < 1:
         ap.error("--pictures must be at least 1")
+    if args.max_obstacles is not None and args.max_obstacles < 1:
+        ap.error("--max-obstacles must be at least 1")
     if not (args.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", args.device)):
         ap.error(f"--device must be cpu, cuda or cuda:N, got {args.device!r}")
     return args
@@ -83,6 +94,17 @@ def arena_for(args, metadata: dict) -> GridSpec:
             spec.validate()
     except gconfig.ConfigError as exc:
         raise EvaluateError(f"cannot test on a {args.rows}x{args.cols} arena: {exc}") from None
+    top = args.max_obstacles
+    trained = metadata.get("random_obstacles")
+    if top is None and isinstance(trained, list) and len(trained) == 2 and (rows, cols) == (
+            int(grid.get("rows", 0)), int(grid.get("cols", 0))):
+        top = int(trained[1])
+    if top is not None and top != spec.random_obstacles[1]:
+        spec = dataclasses.replace(spec, random_obstacles=(spec.random_obstacles[0], top))
+        try:
+            spec.validate()
+        except gconfig.ConfigError as exc:
+            raise EvaluateError(f"--max-obstacles {top}: {exc}") from None
     return spec
 
 
@@ -133,7 +155,12 @@ def run(args) -> dict:
             raise EvaluateError(f"{args.policy} (trained on a {trained.get('rows')}x{trained.get('cols')} arena) "
                                 f"cannot act on this {spec.rows}x{spec.cols} one: {str(exc).splitlines()[0]}") from None
 
-    episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes)
+    onboard = args.onboard or policy.state == "onboard"
+    if onboard:
+        episodes = play_onboard(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes,
+                                state=policy.state)
+    else:
+        episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes)
     result = summarize(episodes)
     report = {
         "policy": str(args.policy),
@@ -143,6 +170,8 @@ def run(args) -> dict:
         "scenario": scenario, "obstacles": obstacles, "rows": spec.rows, "cols": spec.cols,
         "max_steps": spec.max_steps, "random_obstacles": list(spec.random_obstacles),
         "diagonal_past_obstacle": spec.diagonal_past_obstacle,
+        "state": policy.state, "onboard": onboard,
+        "turns_per_episode": float(episodes.turns.mean()) if onboard else None,
         "seed": seed, "episode_seed": seed + TEST_SEED_OFFSET, "layout_seed": layout_seed,
         **result.as_dict(),
         "successes": int(episodes.success.sum()),
@@ -209,7 +238,10 @@ def text_report(r: dict) -> str:
              f"{t['scenario']}, obstacles {t['obstacles']}, {t['rows']}x{t['cols']} arena",
              f"test: {r['episodes']} episodes of {r['scenario']}, obstacles {r['obstacles']}, {r['rows']}x{r['cols']} "
              f"arena (step limit {r['max_steps']}), episode seed {r['episode_seed']} = {r['seed']} + "
-             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}",
+             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}, obstacles drawn from "
+             f"{r['random_obstacles'][0]}..{r['random_obstacles'][1]} where random"
+             + (f"; on-board camera, turn-look-drive ({'what the camera revealed' if r['state'] == 'onboard' else 'every cell known'}), "
+                f"{r['turns_per_episode']:.2f} turns per episode" if r["onboard"] else ""),
              f"  accuracy         {percent(r['accuracy'])}",
              f"  collision rate   {percent(r['collision_rate'])}",
              f"  timeout rate     {percent(r['timeout_rate'])}",

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_core.onboard import OnboardLayout
 
 from .presets import NetworkSpec
 
@@ -161,18 +162,28 @@ class AgentWindow(Featurizer):
     (cells outside it read 0 in all three: the wall). An obstacle one cell ahead is the same
     input wherever the agent stands and however big the arena is; beyond the window the arena
     is unseen, so a big arena's far end is learned as "goal not in view yet".
+
+    With ``unseen`` it reads the on-board state (:mod:`gridnav_core.onboard`, 4 bits per cell)
+    and adds a fourth plane: ones where a cell inside the arena has not been observed yet
+    (0 beyond the arena: the wall is known). The obstacle plane then holds the obstacles seen.
     """
 
-    def __init__(self, spec: GridSpec, win_rows: int, win_cols: int, rows_behind: int = -1):
+    def __init__(self, spec: GridSpec, win_rows: int, win_cols: int, rows_behind: int = -1, unseen: bool = False):
         super().__init__()
         self.rows, self.cols, self.bits = spec.rows, spec.cols, spec.bits_per_cell
         self.goal_bit, self.obstacle_bit, self.agent_bit = spec.goal_bit, spec.obstacle_bit, spec.agent_bit
+        self.unseen_bit = None
+        if unseen:
+            layout = OnboardLayout(spec)
+            self.bits, self.unseen_bit = layout.bits_per_cell, layout.unseen_bit
+        self.planes = 3 if self.unseen_bit is None else 4
+        self.n_features = self.bits * spec.n_cells   # the state's length it takes
         self.win_rows, self.win_cols = win_rows, win_cols
         # The goal is always north: a window may look further ahead than behind.
         self.behind = win_rows // 2 if rows_behind < 0 else rows_behind
         self.ahead = win_rows - 1 - self.behind
         self.half_c = win_cols // 2
-        self.n_inputs = 3 * win_rows * win_cols
+        self.n_inputs = self.planes * win_rows * win_cols
         # The grid padded by the window's reach on every side; window cell (i, j) of an agent
         # at (r, c) is padded cell (r + i, c + j).
         self.pad_cols = self.cols + 2 * self.half_c
@@ -182,30 +193,35 @@ class AgentWindow(Featurizer):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         n, R, C = obs.shape[0], self.rows, self.cols
         grid = obs.view(n, R, C, self.bits)
-        planes = torch.stack([grid[..., self.obstacle_bit], grid[..., self.goal_bit], torch.ones_like(grid[..., 0])],
-                             dim=1)
+        planes = [grid[..., self.obstacle_bit], grid[..., self.goal_bit], torch.ones_like(grid[..., 0])]
+        if self.unseen_bit is not None:
+            planes.append(grid[..., self.unseen_bit])
+        planes = torch.stack(planes, dim=1)
         padded = nn.functional.pad(planes, (self.half_c, self.half_c, self.ahead, self.behind)).flatten(2)
         agent = grid[..., self.agent_bit].flatten(1).argmax(dim=1)
         index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window[None, :]
-        return padded.gather(2, index[:, None, :].expand(n, 3, -1)).flatten(1)
+        return padded.gather(2, index[:, None, :].expand(n, self.planes, -1)).flatten(1)
 
     def numpy(self, obs: np.ndarray) -> np.ndarray:
         """:meth:`forward` in NumPy, for :class:`NumpyForward`."""
         n, R, C = obs.shape[0], self.rows, self.cols
         grid = obs.reshape(n, R, C, self.bits)
-        padded = np.zeros((n, 3, self.ahead + R + self.behind, self.pad_cols), dtype=np.float32)
+        k = self.planes
+        padded = np.zeros((n, k, self.ahead + R + self.behind, self.pad_cols), dtype=np.float32)
         inside = padded[:, :, self.ahead:self.ahead + R, self.half_c:self.half_c + C]
         inside[:, 0], inside[:, 1], inside[:, 2] = grid[..., self.obstacle_bit], grid[..., self.goal_bit], 1.0
+        if self.unseen_bit is not None:
+            inside[:, 3] = grid[..., self.unseen_bit]
         agent = grid[..., self.agent_bit].reshape(n, -1).argmax(axis=1)
         index = ((agent // C) * self.pad_cols + agent % C)[:, None] + self.window.numpy()[None, :]
-        flat = padded.reshape(n, 3, -1)
-        return flat[np.arange(n)[:, None, None], np.arange(3)[None, :, None], index[:, None, :]].reshape(n, -1)
+        flat = padded.reshape(n, k, -1)
+        return flat[np.arange(n)[:, None, None], np.arange(k)[None, :, None], index[:, None, :]].reshape(n, -1)
 
 
 def build_featurizer(net: NetworkSpec, spec: GridSpec) -> Featurizer:
     """What turns ``spec``'s grid states into the inputs of a :class:`NetworkSpec`'s network."""
-    if net.type == "ego_window":
-        return AgentWindow(spec, *net.window, rows_behind=net.rows_behind)
+    if net.type in ("ego_window", "onboard_window"):
+        return AgentWindow(spec, *net.window, rows_behind=net.rows_behind, unseen=net.type == "onboard_window")
     return WholeState(spec)
 
 
@@ -218,11 +234,13 @@ def build_network(net: NetworkSpec, spec: GridSpec) -> nn.Module:
         return EgoMLPQNet(spec, list(net.hidden), net.dueling)
     if net.type == "grid_conv":
         return GridConvQNet(spec, net.channels, net.layers, net.kernel)
-    if net.type == "ego_window":
+    if net.type in ("ego_window", "onboard_window"):
         costs = torch.tensor(spec.move_costs, dtype=torch.float32) if net.known_costs else None
-        return MLPQNet(3 * net.window[0] * net.window[1], list(net.hidden), spec.n_actions, dueling=net.dueling,
+        planes = 4 if net.type == "onboard_window" else 3
+        return MLPQNet(planes * net.window[0] * net.window[1], list(net.hidden), spec.n_actions, dueling=net.dueling,
                        move_costs=costs)
-    raise ValueError(f"unknown network type {net.type!r}; expected mlp, ego_mlp, grid_conv or ego_window")
+    raise ValueError(f"unknown network type {net.type!r}; expected mlp, ego_mlp, grid_conv, ego_window or "
+                     "onboard_window")
 
 
 def describe(net: NetworkSpec, spec: GridSpec) -> str:
@@ -232,11 +250,13 @@ def describe(net: NetworkSpec, spec: GridSpec) -> str:
     if net.type == "ego_mlp":
         return ("ego_mlp " + "-".join(str(w) for w in [spec.n_features, *net.hidden, spec.n_actions])
                 + " (agent-centred view)")
-    if net.type == "ego_window":
+    if net.type in ("ego_window", "onboard_window"):
         rows, cols = net.window
-        return ("ego_window " + "-".join(str(w) for w in [3 * rows * cols, *net.hidden, spec.n_actions])
+        planes = 4 if net.type == "onboard_window" else 3
+        return (f"{net.type} " + "-".join(str(w) for w in [planes * rows * cols, *net.hidden, spec.n_actions])
                 + f" ({rows}x{cols} window on the agent, "
-                + (f"{net.rows_behind} rows behind it, " if net.rows_behind >= 0 else "centred, ") + "any arena)")
+                + (f"{net.rows_behind} rows behind it, " if net.rows_behind >= 0 else "centred, ") + "any arena"
+                + (", on-board state" if planes == 4 else "") + ")")
     return f"grid_conv {net.layers}x{net.channels}ch -> {spec.n_actions} at the agent's cell"
 
 

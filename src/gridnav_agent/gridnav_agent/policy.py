@@ -5,6 +5,7 @@ Used by the agent node and by anyone evaluating a checkpoint::
     from gridnav_agent.policy import load_policy
     policy = load_policy("runs/fast/policy.pt")
     actions = policy.act(obs)          # obs (N, 240) float32 -> (N,) int64
+    policy.state                       # "overhead", or "onboard": then obs is (N, rows * cols * 4)
     big = load_policy("runs/fast/policy.pt", rows=16, cols=20)
     big.act(states)                    # (N, 16*20*3): a network that serves any arena (ego_window)
 
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_core.onboard import OnboardLayout
 
 from . import checkpoint
 from .networks import NumpyForward, build_featurizer, build_network
@@ -42,8 +44,11 @@ class Policy:
         self.net = net.to(self.device).eval()
         self.metadata = metadata
         self.spec = spec or grid_of(metadata)
-        self.featurize = build_featurizer(NetworkSpec.from_mapping(metadata["network"]), self.spec).to(self.device)
-        self.n_features = self.spec.n_features
+        net_spec = NetworkSpec.from_mapping(metadata["network"])
+        self.featurize = build_featurizer(net_spec, self.spec).to(self.device)
+        #: the state layout it reads: overhead (rows x cols x 3) or onboard (x 4, gridnav_core.onboard)
+        self.state = net_spec.state
+        self.n_features = OnboardLayout(self.spec).n_features if self.state == "onboard" else self.spec.n_features
         # A robot's decision (one state) runs in NumPy where it can: see NumpyForward.
         self.small_batch = NumpyForward.of(self.net, self.featurize)
 
@@ -54,7 +59,7 @@ class Policy:
             x = x[None]
         if x.ndim != 2 or x.shape[1] != self.n_features:
             raise ValueError(f"observations must have shape (N, {self.n_features}) for this "
-                             f"{self.spec.rows}x{self.spec.cols} arena, got {np.shape(obs)}")
+                             f"{self.spec.rows}x{self.spec.cols} arena ({self.state} state), got {np.shape(obs)}")
         if self.small_batch is not None and len(x) <= SMALL_BATCH:
             return self.small_batch(x)
         return self.net(self.featurize(torch.from_numpy(x).to(self.device))).cpu().numpy()

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 from gridnav_core import config
 
 PRESETS_FILE = "agent.yaml"
-NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv", "ego_window")
+NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv", "ego_window", "onboard_window")
 OPTIMIZERS = ("rmsprop", "adam")
 LOSSES = ("mse", "huber")
 
@@ -26,7 +26,9 @@ LOSSES = ("mse", "huber")
 class NetworkSpec:
     """The Q-network's shape (``gridnav_agent.networks.build_network`` builds it)."""
 
-    type: str                          #: mlp (the paper's), ego_mlp (agent-centred view), grid_conv, ego_window
+    #: mlp (the paper's), ego_mlp (agent-centred view), grid_conv, ego_window, onboard_window (an
+    #: ego_window over the on-board state: a fourth plane, unseen; gridnav_core.onboard)
+    type: str
     hidden: tuple[int, ...] = ()       #: mlp, ego_mlp, ego_window: widths of the hidden layers
     dropout: float = 0.0               #: mlp: dropout after each hidden layer
     dueling: bool = False              #: mlp, ego_mlp: dueling value and advantage heads
@@ -40,12 +42,19 @@ class NetworkSpec:
     # The keys each type takes, in the YAML and in a checkpoint's metadata.
     KEYS = {"mlp": ("hidden", "dropout", "dueling"), "ego_mlp": ("hidden", "dueling"),
             "grid_conv": ("channels", "layers", "kernel"),
-            "ego_window": ("window", "rows_behind", "hidden", "dueling", "known_costs")}
+            "ego_window": ("window", "rows_behind", "hidden", "dueling", "known_costs"),
+            "onboard_window": ("window", "rows_behind", "hidden", "dueling", "known_costs")}
 
     @property
     def any_arena(self) -> bool:
         """Its weights serve an arena of any size (only the featurizer depends on it)."""
-        return self.type == "ego_window"
+        return self.type in ("ego_window", "onboard_window")
+
+    @property
+    def state(self) -> str:
+        """The state layout it reads (gridnav_core.onboard.STATE_LAYOUTS): overhead (3 bits per cell) or
+        onboard (4: the overhead bits of what was seen, and unseen)."""
+        return "onboard" if self.type == "onboard_window" else "overhead"
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], where: str = "network") -> "NetworkSpec":
@@ -57,7 +66,8 @@ class NetworkSpec:
         if unknown:
             raise config.ConfigError(f"{where}: a {kind} network has no {', '.join(unknown)}; "
                                      f"it takes {', '.join(cls.KEYS[kind])}")
-        defaults = {"ego_mlp": {"dueling": True}, "ego_window": {"dueling": True}}.get(kind, {})
+        defaults = {"ego_mlp": {"dueling": True}, "ego_window": {"dueling": True},
+                    "onboard_window": {"dueling": True}}.get(kind, {})
         values = {**defaults, **{k: v for k, v in data.items() if k != "type"}}
         try:
             spec = cls(type=kind, hidden=tuple(int(h) for h in values.get("hidden", ())),
@@ -79,9 +89,9 @@ class NetworkSpec:
             raise config.ConfigError(f"{where}: dropout must be in [0, 1), got {self.dropout}")
         if self.type == "grid_conv" and (self.channels < 1 or self.layers < 1 or self.kernel < 1 or self.kernel % 2 == 0):
             raise config.ConfigError(f"{where}: grid_conv needs channels >= 1, layers >= 1 and an odd kernel")
-        if self.type == "ego_window":
+        if self.type in ("ego_window", "onboard_window"):
             if len(self.window) != 2 or min(self.window) < 1 or max(self.window) > 99 or self.window[1] % 2 == 0:
-                raise config.ConfigError(f"{where}: ego_window needs window: [rows, cols] of 1..99, cols odd, "
+                raise config.ConfigError(f"{where}: {self.type} needs window: [rows, cols] of 1..99, cols odd, "
                                          f"got {list(self.window)}")
             if self.rows_behind == -1 and self.window[0] % 2 == 0:
                 raise config.ConfigError(f"{where}: a centred window needs an odd number of rows, got "

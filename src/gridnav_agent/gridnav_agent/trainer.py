@@ -12,6 +12,7 @@ The paper calls one game an "epoch"; here it is an episode.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import re
 import time
@@ -23,10 +24,11 @@ import numpy as np
 import torch
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_core.onboard import OnboardLayout
 from gridnav_sim.vector import VectorGridWorld
 
 from . import checkpoint
-from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate
+from .evaluate import TEST_SEED_OFFSET, EvalResult, evaluate, evaluate_onboard
 from .learner import DQNLearner, LearnerSettings, linear_schedule
 from .networks import WholeState, build_featurizer, build_network, describe
 from .policy import check_serves, load_network
@@ -62,6 +64,9 @@ class RunSettings:
     # Arenas to train on, as (rows, cols): () = the configured arena only. Each gets the preset's
     # n_envs games side by side; a network whose weights serve any arena (ego_window) is needed.
     train_sizes: tuple[tuple[int, int], ...] = ()
+    # The random column's largest obstacle count: 0 = config/gridnav.yaml's (8, the paper's); 24 is three
+    # times the paper's density. Training and its test episodes both draw from 1..max_obstacles.
+    max_obstacles: int = 0
 
     def check(self) -> None:
         """ValueError naming the first setting that cannot work."""
@@ -81,6 +86,8 @@ class RunSettings:
             raise ValueError(f"eval_at milestones must be 0 or more, got {list(self.eval_at)}")
         if not self.checkpoint_every_s > 0:
             raise ValueError(f"checkpoint_every_s must be a positive number of seconds, got {self.checkpoint_every_s}")
+        if self.max_obstacles < 0:
+            raise ValueError(f"max_obstacles must be 0 (gridnav.yaml's) or more, got {self.max_obstacles}")
         for size in self.train_sizes:
             if len(size) != 2 or not (2 <= size[0] <= 64 and 1 <= size[1] <= 64):
                 raise ValueError(f"train_sizes must be (rows, cols) pairs of 2..64 and 1..64, got {size!r}")
@@ -123,6 +130,13 @@ class Trainer:
         self.run = run
         rule = {"diagonal_past_obstacle": run.diagonal_past_obstacle} if run.diagonal_past_obstacle else {}
         self.spec = spec or GridSpec.from_config(**rule)
+        if run.max_obstacles:
+            self.spec = dataclasses.replace(self.spec, random_obstacles=(self.spec.random_obstacles[0],
+                                                                         run.max_obstacles))
+            try:
+                self.spec.validate()
+            except ValueError as exc:
+                raise ValueError(f"max_obstacles {run.max_obstacles}: {exc}") from None
         self.spec.check_scenario(run.scenario, run.obstacles)
         run.check()
         self.preset = p = preset if preset is not None else load_preset(run.preset)
@@ -131,6 +145,12 @@ class Trainer:
         self.rng = np.random.default_rng(run.seed)
         self.learner = DQNLearner(build_network(p.network, self.spec), LearnerSettings.from_preset(p), run.device)
         self.featurize = build_featurizer(p.network, self.spec)
+        # An on-board network learns where it acts: in the on-board world (turn, look, drive).
+        self.onboard = p.network.state == "onboard"
+        self.camera = None
+        if self.onboard:
+            from gridnav_sim.visibility import OnboardCamera
+            self.camera = OnboardCamera.from_config()
         self.buffer = ReplayBuffer(p.buffer_size, self.featurize.n_inputs, seed=run.seed, device=run.device)
         self.n_envs = p.n_envs
         self._charge_goal_move = p.charge_goal_move
@@ -186,8 +206,13 @@ class Trainer:
             spec = self.spec if (rows, cols) == (self.spec.rows, self.spec.cols) else self.spec.resized(rows, cols)
             base = list(episode_seed) if isinstance(episode_seed, (tuple, list)) else [episode_seed]
             seed = episode_seed if i == 0 else [*base, 7919, rows, cols]   # a stream of its own per arena
-            venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
-                                   layout_seed=self.run.layout_seed, episode_seed=seed)
+            if self.onboard:
+                from gridnav_sim.onboard import OnboardWorld
+                venv = OnboardWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
+                                    layout_seed=self.run.layout_seed, episode_seed=seed, camera=self.camera)
+            else:
+                venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
+                                       layout_seed=self.run.layout_seed, episode_seed=seed)
             self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
 
     def act(self, inputs: np.ndarray, epsilon: float) -> np.ndarray:
@@ -199,9 +224,29 @@ class Trainer:
     def _store(self, world: World, obs, x, actions, reward, next_obs, terminated) -> None:
         self.buffer.add(x, actions, reward, world.inputs(next_obs), terminated)
         if self._mirror is not None:   # the same moves seen in a mirror: as true, and free
-            spec = world.spec
-            self.buffer.add(world.inputs(spec.mirror_states(obs)), self._mirror[actions], reward,
-                            world.inputs(spec.mirror_states(next_obs)), terminated)
+            mirror = OnboardLayout(world.spec).mirror if self.onboard else world.spec.mirror_states
+            self.buffer.add(world.inputs(mirror(obs)), self._mirror[actions], reward,
+                            world.inputs(mirror(next_obs)), terminated)
+
+    def _onboard_step(self, world: World, obs: np.ndarray, x: np.ndarray, actions: np.ndarray):
+        """One step of the on-board games, learning what committing to each chosen heading brings.
+
+        A step turns the robots that do not face their chosen heading and drives the others; the
+        learner stores, for every robot, the transition of committing to its choice (turn there,
+        look, drive, look: the simulator as its own model), so Q(s, a) is the worth of heading
+        ``a`` from what is known in ``s``, and a turn's fresh look is acted on at the next step.
+        With ``all_actions``, all 8 headings of every state.
+        """
+        n, acts = obs.shape[0], self.spec.n_actions
+        if self.preset.all_actions:
+            envs, chosen = np.repeat(np.arange(n), acts), np.tile(np.arange(acts), n)
+        else:
+            envs, chosen = np.arange(n), actions
+        next_obs, reward, terminated = world.venv.committed(chosen, envs)
+        if self._charge_goal_move:
+            reward = reward - (reward == self.spec.rewards.goal) * self._move_costs[chosen]
+        self._store(world, obs[envs], x[envs], chosen, reward, next_obs, terminated)
+        return world.venv.step(actions)
 
     def _learn_every_move(self, world: World, obs: np.ndarray, x: np.ndarray) -> None:
         """All 8 moves of each state now, by the simulator's rules: the grid world is its own model."""
@@ -247,6 +292,12 @@ class Trainer:
                 obs = world.obs.copy()   # the simulator rewrites its observation buffer in place
                 x = world.inputs(obs)
                 actions = self.act(x, self.epsilon)
+                if self.onboard:
+                    res = self._onboard_step(world, obs, x, actions)
+                    world.obs = res.obs
+                    self.steps += self.n_envs
+                    self.episodes += len(res.done_index)
+                    continue
                 if self.preset.all_actions:
                     self._learn_every_move(world, obs, x)
                 res = world.venv.step(actions)
@@ -305,9 +356,10 @@ class Trainer:
     # ------------------------------------------------------------ evaluation
     def test(self, n_episodes: int | None = None) -> EvalResult:
         """Test accuracy of the greedy policy on episode seeds never used in training."""
-        return evaluate(self.greedy, self.spec, self.run.scenario, self.run.obstacles,
-                        self.run.layout_seed, self.run.seed + TEST_SEED_OFFSET,
-                        n_episodes or self.run.test_episodes)
+        score = evaluate_onboard if self.onboard else evaluate
+        return score(self.greedy, self.spec, self.run.scenario, self.run.obstacles,
+                     self.run.layout_seed, self.run.seed + TEST_SEED_OFFSET,
+                     n_episodes or self.run.test_episodes)
 
     def _evaluate(self, milestone: int) -> dict:
         result = self.test()
@@ -354,6 +406,8 @@ class Trainer:
             "preset": self.preset.name, "network": self.preset.network.to_dict(),
             "network_shape": describe(self.preset.network, self.spec),
             "grid": grid_metadata(self.spec), "trained_on": [list(size) for size in self.sizes],
+            "state": self.preset.network.state, "random_obstacles": list(self.spec.random_obstacles),
+            **({"onboard_camera": dataclasses.asdict(self.camera)} if self.camera else {}),
             "config": self.preset.config_dict(),
             "scenario": r.scenario, "obstacles": r.obstacles, "seed": r.seed, "layout_seed": r.layout_seed,
             "episodes_trained": self.episodes, "steps_trained": self.steps, "updates": self.learner.updates,

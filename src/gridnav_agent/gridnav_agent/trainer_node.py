@@ -29,7 +29,7 @@ DESCRIPTIONS = {
     "scenario": "fixed-fixed | fixed-dynamic | dynamic-dynamic (Tables II, III, IV)",
     "obstacles": "obstacle count (integer) or 'random'",
     "episodes": "training budget in episodes",
-    "preset": "learner preset in config/agent.yaml: paper | fast",
+    "preset": "learner preset in config/agent.yaml: paper | fast | onboard",
     "run_dir": "run directory for policy.pt, checkpoints, metrics, TensorBoard events and the plot",
     "seed": "seed of the learner and the training layouts",
     "layout_seed": "seed of what the fixed-* scenarios keep fixed",
@@ -43,6 +43,7 @@ DESCRIPTIONS = {
     "progress_interval": "seconds between progress messages",
     "diagonal_past_obstacle": "grid-world rule for diagonals beside obstacles: pass | collide ('' = gridnav.yaml's)",
     "train_sizes": "arenas to train on, as 'RxC,RxC,...' ('' = gridnav.yaml's arena only)",
+    "max_obstacles": "obstacles=random draws 1..max_obstacles; 0 = gridnav.yaml's range",
 }
 
 
@@ -74,7 +75,8 @@ class TrainerNode(Node):
                           seed=p.seed, layout_seed=p.layout_seed, device=p.device, threads=p.threads,
                           test_episodes=p.test_episodes, eval_every=p.eval_every, run_dir=p.run_dir,
                           resume=resume, tensorboard=p.tensorboard, diagonal_past_obstacle=p.diagonal_past_obstacle,
-                          checkpoint_every_s=p.checkpoint_every_s, train_sizes=parse_sizes(p.train_sizes))
+                          checkpoint_every_s=p.checkpoint_every_s, train_sizes=parse_sizes(p.train_sizes),
+                          max_obstacles=p.max_obstacles)
         try:
             self.trainer = Trainer(run)
         except (ValueError, CheckpointError) as exc:

@@ -158,8 +158,14 @@ class DStarLite:
 
     @property
     def cost_to_goal(self) -> float:
-        """The cheapest cost from the robot's cell to the end line on what is known (free space elsewhere)."""
-        return self.g.get(self.start, INF) if not self.is_goal(self.start) else 0.0
+        """The cheapest cost from the robot's cell to the end line on what is known (free space elsewhere).
+
+        The best move's cost plus its cell's ``g``: the optimised search may stop with the start's own
+        ``g`` not yet lowered to its ``rhs`` (Figure 4 loops only while ``rhs(start) > g(start)``).
+        """
+        if self.is_goal(self.start):
+            return 0.0
+        return min((c + self.g.get(n, INF) for _, n, c in self.neighbours(self.start)), default=INF)
 
     def best_actions(self) -> list[int]:
         """The moves that start a cheapest path from the robot's cell (ties all listed, by action)."""

@@ -269,6 +269,9 @@ class OnboardEpisodes:
     def outcome(self, i: int) -> str:
         return "success" if self.success[i] else "collision" if self.collision[i] else "timeout"
 
+    def outcomes(self) -> list[str]:
+        return [self.outcome(i) for i in range(len(self))]
+
     def layout(self, i: int) -> tuple[Cell, list[Cell]]:
         return self.spec.cell(self.start[i]), [self.spec.cell(k) for k in np.flatnonzero(self.obstacle_mask[i])]
 
@@ -276,6 +279,10 @@ class OnboardEpisodes:
         """The robot's cell at the start and after every drive (turns left out)."""
         cells = [self.spec.cell(k) for k in self.cells[i, :self.moves[i] + 1]]
         return cells[:1] + [b for a, b, drove in zip(cells, cells[1:], self._drives(i)) if drove]
+
+    def path_points(self, i: int) -> list[tuple[float, float]]:
+        """The same path as (x, y) cell centres."""
+        return [(c + 0.5, r + 0.5) for r, c in self.path_cells(i)]
 
     def _drives(self, i: int) -> list[bool]:
         return list(self.drove[i, :self.moves[i]])
