@@ -77,13 +77,15 @@ class OnboardWorld:
     def __init__(self, spec: GridSpec, n_envs: int, scenario: str = "dynamic-dynamic",
                  obstacles: int | str = "random", layout_seed: int | None = 0, episode_seed: int | None = None,
                  autoreset: bool = True, track_optimal: bool = False, camera: OnboardCamera | None = None,
-                 full_knowledge: bool = False, first_heading: int | None = None, dtype=np.float32):
+                 full_knowledge: bool = False, first_heading: int | None = None, dtype=np.float32,
+                 visibility: VisibilityTable | None = None):
         if n_envs < 1:
             raise ValueError(f"n_envs must be at least 1, got {n_envs}")
         self.spec, self.n_envs, self.autoreset, self.track_optimal = spec, n_envs, autoreset, track_optimal
         self.full_knowledge = full_knowledge
         self.camera = camera or OnboardCamera.from_config()
-        self.table = VisibilityTable(spec, self.camera)
+        # (another rule's table may stand in: bench/onboard_rules.py compares readings of the rule)
+        self.table = visibility or VisibilityTable(spec, self.camera)
         self.layout = OnboardLayout(spec)
         self.first_heading = start_heading(spec) if first_heading is None else int(first_heading)
         self.sampler = LayoutSampler(spec, scenario, obstacles, layout_seed, episode_seed)

@@ -1,0 +1,130 @@
+"""The `onboard` preset: it loads, its window reads the on-board state, it trains a little in the
+on-board world, load_policy serves it on any arena, and evaluate plays it (and the overhead
+reference) under turn, look, drive."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gridnav_agent.evaluate import evaluate_onboard, play_onboard, summarize
+from gridnav_agent.networks import AgentWindow, NumpyForward, build_featurizer, build_network
+from gridnav_agent.policy import load_policy
+from gridnav_agent.presets import load_preset
+from gridnav_agent.trainer import RunSettings, Trainer
+from gridnav_core.gridworld import GridSpec
+from gridnav_core.onboard import OnboardLayout
+
+SPEC = GridSpec.from_config()
+LAYOUT = OnboardLayout(SPEC)
+BIN = Path(sys.executable).parent
+
+
+def test_the_preset_loads_beside_fast_and_reads_the_on_board_state():
+    onboard, fast = load_preset("onboard"), load_preset("fast")
+    assert onboard.network.type == "onboard_window" and onboard.network.any_arena
+    assert onboard.network.state == "onboard" and fast.network.state == "overhead"
+    assert fast.network.type == "ego_window" and "unseen" not in json.dumps(fast.network.to_dict())
+    assert onboard.network.window == fast.network.window
+    net = build_network(onboard.network, SPEC)
+    assert net.trunk[0].in_features == 4 * 19 * 11
+
+
+def test_the_window_s_fourth_plane_is_unseen_inside_the_arena_and_wall_outside():
+    window = AgentWindow(SPEC, 19, 11, rows_behind=3, unseen=True)
+    state = LAYOUT.encode((5, 2), [(4, 2)], [(4, 2), (3, 2)])
+    x = window(torch.from_numpy(state[None])).view(4, 19, 11)
+    row, col = 15, 5                           # the window cell of the agent: 15 rows ahead, 5 columns each side
+    assert x[3, row, col] == 0 and x[3, row - 1, col] == 0 and x[3, row - 2, col] == 0   # own cell, seen cells
+    assert x[3, row - 1, col + 1] == 1 and x[2, row - 1, col + 1] == 1                   # unseen, inside
+    assert x[3, row, col - 3] == 0 and x[2, row, col - 3] == 0                           # column -1: the wall
+    assert x[0, row - 1, col] == 1 and x[0].sum() == 1                                   # the one obstacle seen
+    assert x[1, row - 5].sum() == 8 and x[3, row - 5].sum() == 8    # the end line (columns 0..7 in the window), unseen
+    assert np.allclose(window.numpy(state[None]), x.reshape(1, -1).numpy())
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A few dozen episodes of the onboard preset in the on-board world, as the trainer node runs it
+    (with a tenth of its updates, to keep the test short: what is checked is the plumbing)."""
+    folder = tmp_path_factory.mktemp("onboard")
+    run = RunSettings(preset="onboard", episodes=40, eval_every=0, test_episodes=40, max_obstacles=24,
+                      run_dir=str(folder), tensorboard=False)
+    trainer = Trainer(run, preset=load_preset("onboard").replace(updates_per_step=0.05))
+    while not trainer.done:
+        trainer.train_for(1.0)
+    path = trainer.finish()
+    fast = Trainer(RunSettings(preset="fast", episodes=1, eval_every=0, test_episodes=10, tensorboard=False))
+    return trainer, path, fast.save(folder / "fast.pt")
+
+
+def test_it_trains_in_the_on_board_world_and_records_what_it_reads(trained):
+    trainer, path, _ = trained
+    assert trainer.episodes >= 40 and trainer.learner.updates > 0 and len(trainer.buffer) > 0
+    assert trainer.buffer.obs.shape[1] == 4 * 19 * 11
+    last = trainer.history[-1]
+    assert last["episodes"] >= 40 and 0 <= last["accuracy"] <= 1
+    meta = torch.load(path, weights_only=True)["metadata"]
+    assert meta["state"] == "onboard" and meta["random_obstacles"] == [1, 24]
+    assert meta["onboard_camera"]["tilt_deg"] == 20.0 and meta["onboard_camera"]["cell_size_m"] == 0.25
+
+
+def test_load_policy_serves_it_on_any_arena(trained):
+    _, path, _ = trained
+    policy = load_policy(path)
+    assert policy.state == "onboard" and policy.n_features == 320
+    states = np.stack([LAYOUT.encode((7, c), [], [(7, c)]) for c in range(10)])
+    actions = policy.act(states)
+    assert actions.shape == (10,) and ((0 <= actions) & (actions < 8)).all()
+    assert NumpyForward.of(policy.net, policy.featurize) is not None       # a robot's decision takes NumPy's pass
+    assert np.allclose(policy.q_values(states[:2]), policy.net(policy.featurize(torch.from_numpy(states[:2]))).detach())
+    with pytest.raises(ValueError, match=r"\(N, 320\).*onboard state"):
+        policy.act(np.zeros((1, 240), np.float32))
+    big = load_policy(path, rows=12, cols=15)
+    big_layout = OnboardLayout(big.spec)
+    assert big.act(big_layout.encode((11, 7), [], [(11, 7)])[None]).shape == (1,)
+
+
+def test_evaluation_plays_turn_look_drive_for_the_policy_and_the_overhead_reference(trained):
+    trainer, path, fast_path = trained
+    policy, fast = load_policy(path), load_policy(fast_path)
+    episodes = play_onboard(policy.act, SPEC, "dynamic-dynamic", "random", 0, 77, 60)
+    result = summarize(episodes)
+    assert result.episodes == 60 and result.accuracy + result.collision_rate + result.timeout_rate == pytest.approx(1)
+    assert evaluate_onboard(policy.act, SPEC, "dynamic-dynamic", "random", 0, 77, 60) == result
+    # the overhead policy gets the 3-bit state of a robot that knows every cell
+    seen = []
+    play_onboard(lambda s: seen.append(s.shape) or fast.act(s), SPEC, "dynamic-dynamic", "random", 0, 77, 20,
+                 state="overhead")
+    assert seen and all(shape == (20, 240) for shape in seen)
+
+
+def run_cli(*args):
+    return subprocess.run([str(BIN / "ros2"), "run", "gridnav_agent", "evaluate", *args],
+                          capture_output=True, text=True, timeout=120, env={"ROS2_LITE_NO_DEFER": "1",
+                                                                           "PATH": str(BIN)})
+
+
+def test_the_evaluate_command_plays_it_on_board_and_the_reference_with_every_cell_known(trained):
+    _, path, fast_path = trained
+    out = run_cli("--policy", str(path), "--episodes", "50", "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["state"] == "onboard" and report["onboard"] and report["random_obstacles"] == [1, 24]
+    assert report["episodes"] == 50 and report["turns_per_episode"] >= 0
+    out = run_cli("--policy", str(fast_path), "--episodes", "30", "--onboard", "--max-obstacles", "24")
+    assert out.returncode == 0, out.stderr
+    assert "turn-look-drive (every cell known)" in out.stdout and "1..24" in out.stdout
+    out = run_cli("--policy", str(fast_path), "--episodes", "30", "--max-obstacles", "0")
+    assert out.returncode == 2 and "--max-obstacles must be at least 1" in out.stderr
+
+
+def test_a_bad_obstacle_range_is_refused_by_name():
+    with pytest.raises(ValueError, match="max_obstacles"):
+        Trainer(RunSettings(preset="onboard", episodes=1, max_obstacles=500, tensorboard=False))
+    with pytest.raises(ValueError, match="max_obstacles must be 0"):
+        RunSettings(preset="onboard", episodes=1, max_obstacles=-1).check()
