@@ -3,9 +3,8 @@ on-board world, load_policy serves it on any arena, and evaluate plays it (and t
 reference) under turn, look, drive."""
 
 import json
+import re
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +20,6 @@ from gridnav_core.onboard import OnboardLayout
 
 SPEC = GridSpec.from_config()
 LAYOUT = OnboardLayout(SPEC)
-BIN = Path(sys.executable).parent
 
 
 def test_the_preset_loads_beside_fast_and_reads_the_on_board_state():
@@ -103,24 +101,31 @@ def test_evaluation_plays_turn_look_drive_for_the_policy_and_the_overhead_refere
     assert seen and all(shape == (20, 240) for shape in seen)
 
 
-def run_cli(*args):
-    return subprocess.run([str(BIN / "ros2"), "run", "gridnav_agent", "evaluate", *args],
-                          capture_output=True, text=True, timeout=120, env={"ROS2_LITE_NO_DEFER": "1",
-                                                                           "PATH": str(BIN)})
+def run_cli(capsys, *args):
+    """The evaluate command in this process (`ros2 run` finding it is test_agent_evaluate's)."""
+    from gridnav_agent import evaluate_cli
+
+    try:
+        status = evaluate_cli.main(list(args))
+    except SystemExit as exc:   # argparse's refusals
+        status = exc.code
+    out = capsys.readouterr()
+    return status, out.out, out.err
 
 
-def test_the_evaluate_command_plays_it_on_board_and_the_reference_with_every_cell_known(trained):
+def test_the_evaluate_command_plays_it_on_board_and_the_reference_with_every_cell_known(trained, capsys):
     _, path, fast_path = trained
-    out = run_cli("--policy", str(path), "--episodes", "50", "--json")
-    assert out.returncode == 0, out.stderr
-    report = json.loads(out.stdout)
+    status, out, err = run_cli(capsys, "--policy", str(path), "--episodes", "50", "--json")
+    assert status == 0, err
+    report = json.loads(out)
     assert report["state"] == "onboard" and report["onboard"] and report["random_obstacles"] == [1, 24]
     assert report["episodes"] == 50 and report["turns_per_episode"] >= 0
-    out = run_cli("--policy", str(fast_path), "--episodes", "30", "--onboard", "--max-obstacles", "24")
-    assert out.returncode == 0, out.stderr
-    assert "turn-look-drive (every cell known)" in out.stdout and "1..24" in out.stdout
-    out = run_cli("--policy", str(fast_path), "--episodes", "30", "--max-obstacles", "0")
-    assert out.returncode == 2 and "--max-obstacles must be at least 1" in out.stderr
+    status, out, err = run_cli(capsys, "--policy", str(fast_path), "--episodes", "30", "--onboard",
+                               "--max-obstacles", "24")
+    assert status == 0, err
+    assert "turn-look-drive (every cell known)" in out and "1..24" in out
+    status, out, err = run_cli(capsys, "--policy", str(fast_path), "--episodes", "30", "--max-obstacles", "0")
+    assert status == 2 and "--max-obstacles must be at least 1" in err
 
 
 def test_a_bad_obstacle_range_is_refused_by_name():
@@ -128,3 +133,22 @@ def test_a_bad_obstacle_range_is_refused_by_name():
         Trainer(RunSettings(preset="onboard", episodes=1, max_obstacles=500, tensorboard=False))
     with pytest.raises(ValueError, match="max_obstacles must be 0"):
         RunSettings(preset="onboard", episodes=1, max_obstacles=-1).check()
+
+
+def test_what_acts_on_the_overhead_state_refuses_an_on_board_policy(trained, domain_id, tmp_path):
+    from gridnav_agent.checkpoint import CheckpointError
+    from gridnav_agent.policy import check_serves
+    from launch_harness import executable, ros_env
+
+    _, path, fast_path = trained
+    meta = load_policy(path).metadata
+    with pytest.raises(CheckpointError, match="reads the onboard state .* this takes the overhead one"):
+        check_serves(meta, SPEC, path)
+    check_serves(meta, SPEC, path, state="onboard")
+    check_serves(load_policy(fast_path).metadata, SPEC, fast_path)
+    for args in (["-p", f"policy:={path}"], ["-p", "mode:=train", "-p", "preset:=onboard",
+                                              "-p", f"run_dir:={tmp_path / 'run'}"]):
+        res = subprocess.run([executable("agent"), "--ros-args", *args], env=ros_env(domain_id),
+                             capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        assert res.returncode == 2 and re.search("reads the on-?board state", res.stderr), res.stderr
+        assert "Traceback" not in res.stderr, res.stderr

@@ -87,6 +87,7 @@ class AgentNode(Node):
                                                  "`ros2 run gridnav_agent trainer`)")
                 self.policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols)
                 self.metadata = self.policy.metadata
+                check_serves(self.metadata, self.spec, p.policy)   # it acts on /grid_state: the overhead state
                 charge = False
             elif p.mode == "follow":
                 self._setup_follow(p)
@@ -153,6 +154,9 @@ class AgentNode(Node):
 
     def _setup_training(self, p) -> None:
         self.preset = load_preset(p.preset)
+        if self.preset.network.state != "overhead":
+            raise plumbing.ParameterError(f"preset {p.preset!r} reads the on-board state; this node learns on "
+                                          "/grid_state, the overhead one")
         if p.policy:
             net, payload = load_network(p.policy, p.device)   # every shape and value checked
             self.metadata = payload["metadata"]
@@ -173,6 +177,8 @@ class AgentNode(Node):
     def _setup_follow(self, p) -> None:
         policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols) if p.policy else None
         self.metadata = policy.metadata if policy is not None else {}
+        if policy is not None:
+            check_serves(self.metadata, self.spec, p.policy)
         self.follower = Follower(self.spec, p.epsilon_start, p.epsilon_end, p.epsilon_decay_episodes, p.seed,
                                  policy, p.device)
         self.weights_throttle = plumbing.LogThrottle(10.0)

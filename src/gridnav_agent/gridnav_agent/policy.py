@@ -142,13 +142,21 @@ def load_network(path: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn
     return net, payload
 
 
-def check_serves(metadata: dict[str, Any], spec: GridSpec, path: str | os.PathLike = "the policy") -> None:
-    """CheckpointError unless the checkpoint's network can act on states of ``spec``'s arena."""
+def check_serves(metadata: dict[str, Any], spec: GridSpec, path: str | os.PathLike = "the policy",
+                 state: str | None = "overhead") -> None:
+    """CheckpointError unless the checkpoint's network can act on states of ``spec``'s arena, in the
+    layout ``state`` (overhead, what /grid_state carries; onboard; None: either)."""
     grid = grid_of(metadata)
     try:
-        any_arena = NetworkSpec.from_mapping(metadata.get("network") or {}).any_arena
+        net_spec = NetworkSpec.from_mapping(metadata.get("network") or {})
+        any_arena, reads = net_spec.any_arena, net_spec.state
     except ValueError:
-        any_arena = False
+        any_arena, reads = False, "overhead"
+    if state is not None and reads != state:
+        raise checkpoint.CheckpointError(
+            f"{path} reads the {reads} state (rows x cols x {4 if reads == 'onboard' else 3} bits: "
+            f"{'what its own camera has seen' if reads == 'onboard' else 'what the overhead camera shows'}); "
+            f"this takes the {state} one")
     if grid.bits != spec.bits:
         raise checkpoint.CheckpointError(f"{path} reads the cell bits in the order {list(grid.bits)}; this arena's "
                                          f"are {list(spec.bits)} (config/gridnav.yaml, arena bits)")
@@ -171,5 +179,5 @@ def load_policy(path: str | os.PathLike, device: str = "cpu", rows: int | None =
     spec = grid_of(metadata)
     if rows is not None or cols is not None:
         spec = GridSpec.from_config(bits=spec.bits).resized(rows or spec.rows, cols or spec.cols)
-        check_serves(metadata, spec, path)
+        check_serves(metadata, spec, path, state=None)
     return Policy(net, metadata, device, spec)

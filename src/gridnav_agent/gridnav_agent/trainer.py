@@ -437,7 +437,7 @@ class Trainer:
         if not same or meta.get("grid", {}).get("n_features") != self.spec.n_features:
             raise checkpoint.CheckpointError(f"{path} holds a {meta.get('network_shape')} network; "
                                              f"preset {self.preset.name!r} builds {describe(self.preset.network, self.spec)}")
-        check_serves(meta, self.spec, path)
+        check_serves(meta, self.spec, path, state=self.preset.network.state)
         self.learner.online.load_state_dict(net.state_dict())
         try:
             if "online_state_dict" in payload:   # the policy was the target network (policy_from_target)
