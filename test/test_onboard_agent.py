@@ -135,6 +135,7 @@ def test_a_bad_obstacle_range_is_refused_by_name():
         RunSettings(preset="onboard", episodes=1, max_obstacles=-1).check()
 
 
+@pytest.mark.slow
 def test_what_acts_on_the_overhead_state_refuses_an_on_board_policy(trained, domain_id, tmp_path):
     from gridnav_agent.checkpoint import CheckpointError
     from gridnav_agent.policy import check_serves

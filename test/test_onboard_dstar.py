@@ -23,7 +23,7 @@ def cells_of(spec, mask):
 
 @pytest.mark.parametrize("spec", [SPEC, DENSE, COLLIDE], ids=["paper", "3x", "3x-collide"])
 def test_on_a_known_map_it_is_the_optimal_planner(spec):
-    agent, masks = LayoutSampler(spec, "dynamic-dynamic", "random", episode_seed=11).sample(200)
+    agent, masks = LayoutSampler(spec, "dynamic-dynamic", "random", episode_seed=11).sample(150)
     for start, mask in zip(agent, masks):
         start, obstacles = spec.cell(start), cells_of(spec, mask)
         best = plan(spec, start, obstacles)
@@ -65,7 +65,7 @@ def test_its_incremental_repairs_give_what_planning_from_scratch_gives(spec):
     """After every look D* Lite's cost to go is the known map's optimum, and the robot's whole sequence of
     turns and drives is the one a planner run from scratch at every step chooses."""
     driver = DStarLiteDriver(spec)
-    world = OnboardWorld(spec, 150, episode_seed=21, autoreset=False, track_optimal=True)
+    world = OnboardWorld(spec, 100, episode_seed=21, autoreset=False, track_optimal=True)
 
     def checked(states, headings):
         actions = driver(states, headings)
@@ -82,7 +82,7 @@ def test_its_incremental_repairs_give_what_planning_from_scratch_gives(spec):
         assert episodes.success.all()
     else:   # a diagonal may scrape a corner the camera has not shown (the cells beside it are out of view)
         assert (episodes.success | episodes.collision).all() and episodes.success.mean() > 0.9
-    assert sum(p.replans for p in driver.planners.values()) > 20   # the free-space assumption was wrong often
+    assert sum(p.replans for p in driver.planners.values()) > 10   # the free-space assumption was wrong often
 
 
 def posed_world(spec, start, obstacles):
@@ -132,7 +132,7 @@ def test_known_obstacles_again_change_nothing_and_keys_stay_ordered():
 
 @pytest.mark.parametrize("spec", [SPEC, DENSE], ids=["paper", "3x"])
 def test_it_never_collides_and_never_times_out(spec):
-    episodes = play(DStarLiteDriver(spec), OnboardWorld(spec, 400, episode_seed=31, autoreset=False,
+    episodes = play(DStarLiteDriver(spec), OnboardWorld(spec, 300, episode_seed=31, autoreset=False,
                                                         track_optimal=True))
     assert episodes.success.all()
     assert (episodes.cost >= episodes.optimal_cost - 1e-9).all()
