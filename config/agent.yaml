@@ -65,6 +65,8 @@ presets:
     # on-board state: the fast window with a fourth plane, unseen, so it keeps the window's
     # any-arena property. It trains in the on-board world (turn, look, drive), learning what
     # committing to a heading brings from what is known (the simulator as its own model).
+    # Train it on 1..24 obstacles (trainer -p max_obstacles:=24) for the trainer's 20,000
+    # episodes: docs/results/onboard.md (on 1..8 only it times out in 1.3% of the dense layouts).
     network: {type: onboard_window, window: [19, 11], rows_behind: 3, hidden: [256, 256], dueling: true}
     optimizer: adam
     fused_adam: true
