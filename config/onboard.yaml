@@ -3,10 +3,10 @@
 # gridnav_sim.visibility (which cells a pose reveals) and by any renderer of the
 # robot's own view: one geometry for both. Units in every name, as in arena.yaml.
 #
-# Metric scale: the cell size, the obstacle blocks' side and their height are the
-# physical arena's, config/arena.yaml (arena.cell_size_m, obstacle_side_m,
-# obstacle_height_m); they are not repeated here. docs/sim.md, "The on-board
-# camera", states the visibility rule these numbers feed.
+# Metric scale: the cell size and the obstacle blocks' side are the physical
+# arena's, config/arena.yaml (arena.cell_size_m, obstacle_side_m); they are not
+# repeated here. docs/sim.md, "The on-board camera", states the visibility rule
+# these numbers feed.
 #
 # Fixed before any figure was made (issue 22) and not tuned after.
 
@@ -26,6 +26,14 @@ camera:
   # The visible range: a cell's centre farther than this from the robot's
   # centre is not seen, even inside the field of view. Cells (centre to centre).
   range_cells: 3.0
+
+scene:
+  # Height of the obstacle blocks as the on-board camera sees them. Not in the
+  # paper; an assumption: 15 cm stands above the lens (12 cm), so a block hides
+  # the floor behind it. The overhead view's scene (arena.yaml scene.
+  # obstacle_height_m) stays flat by default, to keep the sim's plan picture; a
+  # renderer of the robot's view (gridnav_sim.scene) draws the boxes this tall.
+  obstacle_height_m: 0.15
 
 turn_look_drive:
   # The heading the robot is put down with at the start of an episode, facing

@@ -17,6 +17,7 @@ from gridnav_sim.visibility import OnboardCamera, VisibilityTable, visible_cells
 SPEC = GridSpec.from_config()
 CAMERA = OnboardCamera.from_config()
 N, NE = SPEC.headings.index("N"), SPEC.headings.index("NE")
+ONBOARD = config.load("onboard.yaml")
 
 
 def test_the_camera_is_the_issue_s_and_its_scale_is_the_physical_arena_s():
@@ -24,7 +25,7 @@ def test_the_camera_is_the_issue_s_and_its_scale_is_the_physical_arena_s():
     assert (CAMERA.width_px, CAMERA.height_px, CAMERA.range_cells) == (640, 480, 3.0)
     world = WorldConfig.from_config("grid")
     assert (CAMERA.cell_size_m, CAMERA.obstacle_side_m) == (world.cell_size_m, world.obstacle_side_m)
-    assert CAMERA.obstacle_height_m == config.load("arena.yaml")["arena"]["obstacle_height_m"]
+    assert CAMERA.obstacle_height_m == config.load("onboard.yaml")["scene"]["obstacle_height_m"] == 0.15
     assert CAMERA.vfov_deg == pytest.approx(2 * math.degrees(math.atan(math.tan(math.radians(30)) * 480 / 640)))
 
 
@@ -139,12 +140,54 @@ def test_a_visible_cell_s_centre_pixel_shows_that_cell_and_a_hidden_one_s_shows_
 
 @pytest.mark.parametrize("bad,message", [
     ({"camera": {"height_m": 0.12}}, "missing keys"),
-    ({"camera": {**config.load("onboard.yaml")["camera"], "zoom": 2}}, "unknown keys ['zoom']"),
-    ({"camera": {**config.load("onboard.yaml")["camera"], "hfov_deg": -5}}, "hfov_deg must be positive"),
-    ({"camera": {**config.load("onboard.yaml")["camera"], "width_px": 64.5}}, "width_px must be a positive integer"),
-    ({"camera": {**config.load("onboard.yaml")["camera"], "tilt_deg": 95}}, "tilt_deg must be between"),
+    ({**ONBOARD, "camera": {**ONBOARD["camera"], "zoom": 2}}, "unknown keys ['zoom']"),
+    ({**ONBOARD, "camera": {**ONBOARD["camera"], "hfov_deg": -5}}, "hfov_deg must be positive"),
+    ({**ONBOARD, "camera": {**ONBOARD["camera"], "width_px": 64.5}}, "width_px must be a positive integer"),
+    ({**ONBOARD, "camera": {**ONBOARD["camera"], "tilt_deg": 95}}, "tilt_deg must be between"),
     ({}, "must hold a camera mapping"),
+    ({"camera": ONBOARD["camera"]}, "no scene.obstacle_height_m"),
 ])
 def test_a_bad_camera_config_is_refused_by_name(bad, message):
     with pytest.raises(config.ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         OnboardCamera.from_config(onboard=bad)
+
+
+def test_the_renderer_shows_what_the_rule_says():
+    """The rule against gridnav_sim.scene, the pinhole renderer, with this camera on the robot: the
+    renderer projects a cell's centre where the rule does; the pixel there shows a block (green)
+    exactly where the rule says the cell holds a visible obstacle or is hidden, floor where it
+    says the cell is visible and free."""
+    cv2 = pytest.importorskip("cv2")
+    from gridnav_sim.render import RenderStyle
+    from gridnav_sim.scene import Lens, OverheadView, PinholeCamera, SceneRenderer, SceneStyle
+
+    style, m = RenderStyle.from_config(), CAMERA.cell_size_m
+    lens = Lens.from_hfov(CAMERA.width_px, CAMERA.height_px, CAMERA.hfov_deg)
+    renderer = SceneRenderer(SPEC, OverheadView.from_config().camera(SPEC, m, style.width, style.height,
+                                                                      style.margin_px),
+                             m, style, SceneStyle.from_config(obstacle_height_m=CAMERA.obstacle_height_m))
+    agent, masks = LayoutSampler(dataclasses.replace(SPEC, random_obstacles=(6, 24)), "dynamic-dynamic", "random",
+                                 episode_seed=8).sample(40)
+    rng = np.random.default_rng(4)
+    counts = {"floor": 0, "own block": 0, "hidden": 0}
+    for i in range(40):
+        obstacles = [SPEC.cell(k) for k in np.flatnonzero(masks[i])]
+        cell, action = SPEC.cell(agent[i]), int(rng.integers(0, 8))
+        heading = SPEC.heading_radians(action)
+        cam = PinholeCamera.on_robot(lens, (cell[1] + 0.5) * m, (cell[0] + 0.5) * m, heading, height_m=CAMERA.height_m,
+                                     ahead_m=CAMERA.ahead_m, pitch_deg=CAMERA.tilt_deg)
+        frame = renderer.render_cell(cell, heading, obstacles, camera=cam, draw_robot=False)
+        hsv = cv2.cvtColor(np.ascontiguousarray(frame[:, :, ::-1]), cv2.COLOR_BGR2HSV)
+        green = (hsv[:, :, 0] > 40) & (hsv[:, :, 0] < 85) & (hsv[:, :, 1] > 90)
+        seen = visible_cells(SPEC, CAMERA, cell, action, obstacles)
+        for r in range(SPEC.rows):
+            for c in range(SPEC.cols):
+                if not CAMERA.in_view(cell, heading, (r, c)):
+                    continue
+                u, v = renderer.to_pixels(c + 0.5, r + 0.5, 0.0, camera=cam)
+                assert (u, v) == pytest.approx(CAMERA.project(cell, heading, c + 0.5, r + 0.5), abs=1e-6)
+                block = bool(green[int(round(v)), int(round(u))])
+                kind = ("own block" if (r, c) in obstacles else "floor") if (r, c) in seen else "hidden"
+                assert block == (kind != "floor"), (cell, action, (r, c), kind)
+                counts[kind] += 1
+    assert min(counts.values()) > 10, counts

@@ -2,7 +2,8 @@
 
 One visibility model for everything that works from the robot's own view (training, the
 baselines, the tests, a renderer's check). The camera's geometry is ``config/onboard.yaml``;
-its metric scale, the obstacle blocks' size and height, are ``config/arena.yaml``'s.
+the height of the obstacle blocks it sees is there too (``scene``); the metric scale and the
+blocks' side are ``config/arena.yaml``'s (``arena.cell_size_m``, ``obstacle_side_m``).
 
 **The rule.** Coordinates are the physical model's: ``x`` along the columns, ``y`` along
 the rows, in cell units, heading ``h`` clockwise from north (towards row 0), so "ahead" is
@@ -61,7 +62,7 @@ class OnboardCamera:
     range_cells: float
     cell_size_m: float          # config/arena.yaml arena.cell_size_m
     obstacle_side_m: float      # config/arena.yaml arena.obstacle_side_m
-    obstacle_height_m: float    # config/arena.yaml arena.obstacle_height_m
+    obstacle_height_m: float    # config/onboard.yaml scene.obstacle_height_m
 
     CAMERA_KEYS = ("height_m", "ahead_m", "tilt_deg", "hfov_deg", "width_px", "height_px", "range_cells")
 
@@ -84,7 +85,8 @@ class OnboardCamera:
 
     @classmethod
     def from_config(cls, onboard: Mapping | None = None, arena: Mapping | None = None, **overrides) -> "OnboardCamera":
-        """Read ``config/onboard.yaml``'s camera and ``config/arena.yaml``'s scale; ``overrides`` replace fields."""
+        """Read ``config/onboard.yaml``'s camera and block height and ``config/arena.yaml``'s scale;
+        ``overrides`` replace fields."""
         onboard = _config.load(ONBOARD_FILE) if onboard is None else onboard
         arena = _config.load(ARENA_FILE) if arena is None else arena
         camera = onboard.get("camera") if isinstance(onboard, Mapping) else None
@@ -95,9 +97,14 @@ class OnboardCamera:
         if unknown or missing:
             raise _config.ConfigError(f"{ONBOARD_FILE} camera: unknown keys {unknown}, missing keys {missing}")
         try:
-            scale = {k: arena["arena"][k] for k in ("cell_size_m", "obstacle_side_m", "obstacle_height_m")}
+            scale = {k: arena["arena"][k] for k in ("cell_size_m", "obstacle_side_m")}
         except (KeyError, TypeError) as exc:
             raise _config.ConfigError(f"{ARENA_FILE} has no arena.{exc.args[0] if exc.args else exc}") from None
+        if "obstacle_height_m" not in overrides:
+            try:
+                scale["obstacle_height_m"] = onboard["scene"]["obstacle_height_m"]
+            except (KeyError, TypeError):
+                raise _config.ConfigError(f"{ONBOARD_FILE} has no scene.obstacle_height_m") from None
         return cls(**{**dict(camera), **scale, **overrides})
 
     # ------------------------------------------------------------ cell units
@@ -284,6 +291,6 @@ def _number(name: str, value) -> None:
 def _positive(name: str, value) -> None:
     _number(name, value)
     if not value > 0:
-        where = f"{ARENA_FILE} arena" if name in ("cell_size_m", "obstacle_side_m", "obstacle_height_m") else \
-            f"{ONBOARD_FILE} camera"
+        where = (f"{ARENA_FILE} arena" if name in ("cell_size_m", "obstacle_side_m") else
+                 f"{ONBOARD_FILE} scene" if name == "obstacle_height_m" else f"{ONBOARD_FILE} camera")
         raise _config.ConfigError(f"{where}.{name} must be positive, got {value!r}")
