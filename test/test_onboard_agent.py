@@ -5,6 +5,7 @@ reference) under turn, look, drive."""
 import json
 import re
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -113,13 +114,15 @@ def run_cli(capsys, *args):
     return status, out.out, out.err
 
 
-def test_the_evaluate_command_plays_it_on_board_and_the_reference_with_every_cell_known(trained, capsys):
+def test_the_evaluate_command_plays_it_on_board_and_the_reference_with_every_cell_known(trained, capsys, tmp_path):
     _, path, fast_path = trained
-    status, out, err = run_cli(capsys, "--policy", str(path), "--episodes", "50", "--json")
+    status, out, err = run_cli(capsys, "--policy", str(path), "--episodes", "50", "--json",
+                               "--trajectories", str(tmp_path / "pictures"), "--pictures", "2")
     assert status == 0, err
     report = json.loads(out)
     assert report["state"] == "onboard" and report["onboard"] and report["random_obstacles"] == [1, 24]
     assert report["episodes"] == 50 and report["turns_per_episode"] >= 0
+    assert len(report["trajectories"]["pictures"]) == 2 and Path(report["trajectories"]["contact_sheet"]).is_file()
     status, out, err = run_cli(capsys, "--policy", str(fast_path), "--episodes", "30", "--onboard",
                                "--max-obstacles", "24")
     assert status == 0, err

@@ -207,7 +207,10 @@ def write_trajectories(episodes: Episodes, folder: Path, k: int, title: str) -> 
             cells = episodes.path_cells(i)
             bumps = sum(here == there for here, there in zip(cells, cells[1:]))   # a move into the wall stays put
             visited = len(set(cells))
-            subtitle = (plural(episodes.moves[i], "move") + (f" ({bumps} into the wall)" if bumps else "")
+            turns = getattr(episodes, "turns", None)   # on-board episodes: steps are turns and drives
+            steps = (plural(episodes.moves[i], "step") + f" ({plural(turns[i], 'turn')})" if turns is not None
+                     else plural(episodes.moves[i], "move"))
+            subtitle = (steps + (f" ({bumps} into the wall)" if bumps else "")
                         + (f" over {visited} cells" if visited < len(cells) - bumps else "")
                         + f", cost {episodes.cost[i]:.2f} (optimal {episodes.optimal_cost[i]:.2f}), "
                         + plural(len(obstacles), "obstacle"))
