@@ -3,18 +3,24 @@
 #   ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical]
 #        [--mode serial|direct] [--policy PATH] [--time-scale K] [--domain-id D]
 #        [--namespace /robot1] [--record DIR] [--foxglove [PORT]]
+#        [--console [PORT] [--console-bind ADDRESS]]
 #        [--camera SOURCE --port /dev/ttyUSB0]
 #
 #   --record DIR        enables `recorder` below: the session as a rosbag2 bag
 #                       (MCAP) in the new folder DIR; started first, stopped last
 #   --foxglove [PORT]   enables `viz`: RViz topics and a Foxglove WebSocket
 #                       server on PORT (default: config/viz.yaml's, 8765)
+#   --console [PORT]    enables `console`: the lab console, a page in a browser
+#                       on PORT (default: config/console.yaml's, 8766) that
+#                       shows the graph and stops it; its URL, with the token,
+#                       is printed at start. --console-bind ADDRESS: where it
+#                       listens (default 127.0.0.1, docs/security.md)
 #   --camera SOURCE --port PORT   the real robot: `camera` on SOURCE (a V4L2
 #                       device, a video file or a stream URL) in the sim's
 #                       place, the bridge on the robot's serial port PORT; the
 #                       episodes come from the agent (/agent/episode)
 #
-# Options on the command line win over this file. These three and --compose
+# Options on the command line win over this file. These four and --compose
 # are modes, each declared in gridnav_bringup/modes.py. See docs/bringup.md.
 
 # ROS_DOMAIN_ID of every process; null: the environment's (else 0).
@@ -89,4 +95,7 @@ nodes:
     defaults_file: firebird.yaml
   - name: viz               # --foxglove [PORT]
     executable: viz
+    enabled: false
+  - name: console           # --console [PORT] [--console-bind ADDRESS]
+    executable: console
     enabled: false

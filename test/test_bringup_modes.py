@@ -33,7 +33,7 @@ def mode(flag, **declared):
 # --------------------------------------------------------------------- the declarations
 def test_the_declared_modes_combine_without_conflict_and_need_no_ros():
     assert check_declarations() == []
-    assert [m.flag for m in modes.MODES] == ["--camera", "--foxglove", "--record", "--compose"]
+    assert [m.flag for m in modes.MODES] == ["--camera", "--foxglove", "--record", "--console", "--compose"]
     code = "import sys, gridnav_bringup.modes; print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
@@ -82,6 +82,9 @@ def test_modes_that_refuse_each_other_may_touch_the_same_entries():
     ({"foxglove": 70000}, "--foxglove PORT must be a TCP port 1..65535 or -1 (any free port), got 70000"),
     ({"camera": "0", "port": "/dev/ttyUSB0", "time_scale": 2.0, "record": "bag", "foxglove": -1, "compose": True}, None),
     ({"foxglove": modes.FOXGLOVE_DEFAULT}, None),
+    ({"console": 0}, "--console PORT must be a TCP port 1..65535 or -1 (any free port), got 0"),
+    ({"console_bind": "0.0.0.0"}, "--console-bind is the console's address and goes with --console"),
+    ({"console": modes.CONSOLE_DEFAULT, "console_bind": "0.0.0.0", "foxglove": -1, "record": "bag"}, None),
     ({}, None),
 ])
 def test_options_that_do_not_go_together_are_one_line(given, line):
@@ -121,11 +124,13 @@ def test_help_lists_every_mode_with_what_it_refuses(capsys):
     assert exit_.value.code == 0 and "modes: variants of the graph" in " ".join(capsys.readouterr().out.split())
     text = help_text()
     shown = re.findall(r"(--[a-z]+) (?:[A-Z]+ |\[[A-Z]+\] )?", text)
-    assert [f for f in shown if f in {m.flag for m in modes.MODES}][:4] == [m.flag for m in modes.MODES]
+    assert [f for f in shown if f in {m.flag for m in modes.MODES}][:5] == [m.flag for m in modes.MODES]
     camera = text.split("--camera SOURCE", 1)[1].split("--port PORT", 1)[0]
     assert camera.endswith("a video file or a stream URL) and the bridge on --port. Refuses --world, --mode ")
     assert "--port PORT with --camera: the robot's serial port" in text
-    for flag, after in (("--foxglove [PORT]", "--record DIR"), ("--record DIR", "--compose"), ("--compose", None)):
+    assert "--console-bind ADDRESS with --console: the address it listens on" in text
+    for flag, after in (("--foxglove [PORT]", "--record DIR"), ("--record DIR", "--console [PORT]"),
+                        ("--console [PORT]", "--compose"), ("--compose", None)):
         own = text.split(flag, 1)[1]
         own = own.split(after, 1)[0] if after else own
         assert own.strip() and "Refuses" not in own, flag   # these go with everything
@@ -144,6 +149,10 @@ def test_the_given_modes_are_summed_in_their_declared_order():
     assert given.reshapes == [modes.compose]
     assert given.fillers == {"{camera}": "--camera", "{serial_port}": "--camera", "{record_dir}": "--record"}
     assert combine(namespace(foxglove=modes.FOXGLOVE_DEFAULT)).sets == {}   # the viz node's own port
+    assert combine(namespace(console=modes.CONSOLE_DEFAULT)).sets == {}    # the console's own port and address
+    assert combine(namespace(console=9200, console_bind="0.0.0.0")).sets == {"console": {"port": 9200,
+                                                                                        "bind": "0.0.0.0"}}
+    assert combine(namespace(console=modes.CONSOLE_DEFAULT)).enables == ["console"]
     plain = combine(namespace())
     assert (plain.modes, plain.needs, plain.replaced, plain.sets, plain.fills, plain.reshapes) == ([], {}, {}, {}, [], [])
 

@@ -17,6 +17,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
   <!-- Not in rosdep: pip install foxglove-sdk (pinned in requirements.txt). -->
 
   <test_depend>python3-pytest</test_depend>

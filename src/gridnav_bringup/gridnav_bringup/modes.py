@@ -31,12 +31,13 @@ from typing import Any, Callable, Mapping
 
 from . import supervise
 
-SIM, CAMERA, VIZ, RECORDER = "sim", "camera", "viz", "recorder"
+SIM, CAMERA, VIZ, RECORDER, CONSOLE = "sim", "camera", "viz", "recorder", "console"
 #: The sim's own options: a mode that leaves the sim out must refuse them (nothing would read them).
 SIM_OPTIONS = ("--world", "--mode")
 #: Filled when the graph starts, where no mode fills it: the sim's pseudo-terminal, once it has opened it.
 AT_START = ("{serial_port}",)
 FOXGLOVE_DEFAULT = object()   # --foxglove without a port: the viz node's own
+CONSOLE_DEFAULT = object()    # --console without a port: the console node's own
 
 
 class BringupError(Exception):
@@ -208,9 +209,9 @@ def _camera_source(source: str) -> str | None:
     return None
 
 
-def _tcp_port(flag: str):
+def _tcp_port(flag: str, default: object = FOXGLOVE_DEFAULT):
     def check(port) -> str | None:
-        if port is FOXGLOVE_DEFAULT or port == -1 or 1 <= port <= 65535:
+        if port is default or port == -1 or 1 <= port <= 65535:
             return None
         return f"{flag} PORT must be a TCP port 1..65535 or -1 (any free port), got {port}"
     return check
@@ -240,6 +241,15 @@ MODES: tuple[Mode, ...] = (
          enables=(RECORDER,),
          fills=(Fill("{record_dir}", "record", lambda folder, cwd: str(check_record_dir(folder, cwd)),
                      setting="record_dir"),)),
+    Mode(option=Option("--console", "also start the lab console: one page in a browser on PORT (default: the "
+                       "console's, 8766; -1: any free port) that shows the graph and stops it; its URL, with the "
+                       "token, is printed at start (docs/console.md)",
+                       {"nargs": "?", "type": int, "const": CONSOLE_DEFAULT, "metavar": "PORT"}),
+         companions=(Option("--console-bind", "with --console: the address it listens on (default 127.0.0.1, this "
+                            "machine only; 0.0.0.0: every interface, docs/security.md)", {"metavar": "ADDRESS"},
+                            alone="is the console's address and goes with --console"),),
+         check_value=_tcp_port("--console", CONSOLE_DEFAULT),
+         enables=(CONSOLE,), sets={CONSOLE: {"port": OptionValue(), "bind": OptionValue("console_bind")}}),
     Mode(option=Option("--compose", "run the frames' producer (sim or camera), perception and the agent as nodes "
                        "of one process (gridnav_core's container): frames and states go between them as arrays, "
                        "not through DDS (loop latency: docs/interfaces.md)", {"action": "store_true"}),

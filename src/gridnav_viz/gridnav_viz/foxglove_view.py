@@ -12,7 +12,6 @@ builds a channel's messages only while a client watches it (:meth:`FoxgloveView.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from typing import Iterable, Sequence
@@ -31,7 +30,7 @@ from gridnav_core import image as image_codec
 
 from .channels import ChannelSpec, channel_specs
 from .geometry import quaternion
-from .scene import Shape
+from .scene import Shape, finite
 
 #: Data messages queued per client before the oldest are dropped (the SDK's default, 1024,
 #: would hold a gigabyte of raw camera frames for a slow client).
@@ -107,7 +106,7 @@ class FoxgloveView:
             channel.log(message)
 
     def send_json(self, key: str, record: dict) -> None:
-        self._log(key, _finite(record))
+        self._log(key, finite(record))
 
     def send_camera(self, msg) -> int:
         """A camera frame (any object with sensor_msgs/Image's fields); its size in bytes as sent.
@@ -155,17 +154,6 @@ def _now() -> Timestamp:
 def _pose(x: float, y: float, z: float, yaw: float) -> Pose:
     qx, qy, qz, qw = quaternion(yaw)
     return Pose(position=Vector3(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
-
-
-def _finite(value):
-    """JSON has no NaN or infinity: such numbers become null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def scene_entities(shapes: Sequence[Shape]) -> dict[str, dict[str, list[Shape]]]:

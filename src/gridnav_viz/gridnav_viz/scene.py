@@ -293,6 +293,17 @@ def parse_q_values(values: Sequence[float], labels: Sequence[str], n_actions: in
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
+def finite(value):
+    """A JSON-able value with NaN and infinity as None (JSON has neither), in dicts and lists too."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite(v) for v in value]
+    return value
+
+
 def check_action(spec: GridSpec, action: int) -> int:
     if not 0 <= int(action) < spec.n_actions:
         raise InputError(f"action {action} is not a heading 0..{spec.n_actions - 1}", "action")

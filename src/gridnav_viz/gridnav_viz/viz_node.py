@@ -30,7 +30,7 @@ from gridnav_core.gridworld import GridSpec
 from gridnav_core.image import ImageError
 from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, require, run, throttled
 
-from . import scene, settings
+from . import inputs, scene, settings
 from .geometry import ArenaFrame, quaternion, yaw_of_heading
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE
 
@@ -69,16 +69,10 @@ class VizNode(Node):
         self._ros_dirty: set[str] = set()
         self._path_cache: dict[int, tuple] = {}
         self.topics: dict[str, str] = {}
-        for kind, topic, store in (
-                ("state", ifc.GRID_STATE, lambda m: m),
-                ("pose", ifc.ROBOT_POSE, lambda m: (m.x, m.y, m.theta)),
-                ("action", ifc.ACTION, lambda m: m.data),
-                ("q_values", ifc.Q_VALUES, lambda m: (list(m.data), [d.label for d in m.layout.dim])),
-                ("agent_episode", ifc.AGENT_EPISODE, lambda m: m.data),
-                ("sim_episode", ifc.SIM_EPISODE, lambda m: m.data),
-                ("status", ifc.FIREBIRD_STATUS, lambda m: m.data)):
-            sub = self.create_subscription(topic.msg_type, topic.name, self._storer(kind, store), topic.sub_qos())
-            self.topics[kind] = sub.topic_name
+        for viewed in inputs.VIEWED:
+            t = viewed.topic
+            sub = self.create_subscription(t.msg_type, t.name, self._storer(viewed.kind, viewed.convert), t.sub_qos())
+            self.topics[viewed.kind] = sub.topic_name
         self.timer = self.create_timer(1.0 / p.rate_hz, self._tick)
 
         if p.foxglove_port != 0:
@@ -122,21 +116,9 @@ class VizNode(Node):
             self._foxglove(changed)
 
     def _apply(self, kind: str, payload, t: float) -> None:
-        m = self.model
-        if kind == "state":
-            m.on_state(ifc.read_state(payload, self.spec.rows, self.spec.cols, self.spec.bits_per_cell), t)
-        elif kind == "pose":
-            m.on_pose(*payload, t)
-        elif kind == "action":
-            m.on_action(payload)
-        elif kind == "q_values":
-            m.on_q_values(*payload)
-        elif kind in ("agent_episode", "sim_episode"):
-            record = m.on_episode(kind, payload)
-            if self.view is not None and self.view.watched(kind):
-                self.view.send_json(kind, record)   # every record, not only a tick's last
-        elif kind == "status":
-            m.on_status(payload)
+        record = inputs.apply(self.model, kind, payload, t)
+        if record is not None and self.view is not None and self.view.watched(kind):
+            self.view.send_json(kind, record)   # every record, not only a tick's last
 
     def _ignore(self, kind: str, exc: Exception) -> None:
         problem = f"{kind} {getattr(exc, 'kind', '')}".strip()
