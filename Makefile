@@ -2,6 +2,8 @@
 #   make run    set up .venv if needed, then run the main job
 #   make test   set up .venv if needed, then run the whole test suite
 #   make test-ray  also install Ray (requirements-ray.txt), then run the Ray test (test_ray/)
+#   make test-console  also install Chromium (apt) and Selenium (requirements-console.txt), then
+#                  run the lab console's browser test (test_console/)
 #   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md)
 
 PYTHON ?= python3
@@ -14,7 +16,7 @@ ROOF   := gridnav_bringup
 SETUPS := $(foreach p,$(PKGS) $(ROOF),src/$(p)/setup.py src/$(p)/package.xml)
 STAMP  := $(VENV)/.gridnav-installed
 
-.PHONY: run test test-ray bench setup clean
+.PHONY: run test test-ray test-console bench setup clean
 
 setup: $(STAMP)
 
@@ -39,6 +41,14 @@ test: $(STAMP)
 test-ray: $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-ray.txt
 	$(PY) -m pytest test_ray
+
+# The lab console in a real browser: the distribution's Chromium and its driver (no downloaded
+# browser), Selenium from PyPI; outside pytest.ini's testpaths, as the Ray test is.
+test-console: $(STAMP)
+	command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+		{ apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium chromium-driver; }
+	$(PY) -m pip install --quiet -r requirements-console.txt
+	GRIDNAV_BROWSER_REQUIRED=1 $(PY) -m pytest test_console
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-bench.txt

@@ -235,3 +235,72 @@ class RecordingFirmware:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class LineTap(RecordingFirmware):
+    """A recording firmware that passes every command on to another robot's port: the line tapped.
+
+    For tools and tests that must see every byte the bridge sends while a robot (the sim's emulated
+    firmware) still moves by them: the bridge opens :attr:`device_path`; each command is recorded
+    with its time, as :class:`RecordingFirmware` does, and written on to the port given to
+    :meth:`connect` (commands that came before are passed on then, in order). The far end's echoes
+    are read and dropped (the bridge has its echo from this end).
+    """
+
+    def __init__(self, byte_map: ByteMap | None = None, period: float = 0.002):
+        import threading
+
+        self._out: int | None = None
+        self._queued: list[str] = []
+        self._out_lock = threading.Lock()
+        super().__init__(byte_map, period)
+        self._bytes = {name: getattr(self.emulator.decoder.byte_map, name) for name in COMMANDS}
+
+    def connect(self, port: str) -> None:
+        """Pass the commands on to ``port`` (a serial device: the sim's pseudo-terminal)."""
+        fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(fd)
+        with self._out_lock:
+            self._out = fd
+            queued, self._queued = self._queued, []
+            self._forward(queued)
+
+    def _forward(self, commands: list[str]) -> None:
+        if self._out is None:
+            self._queued.extend(commands)
+            return
+        data = b"".join(self._bytes[c] for c in commands)
+        while data:
+            try:
+                data = data[os.write(self._out, data):]
+            except BlockingIOError:
+                time.sleep(0.001)
+        try:
+            while os.read(self._out, 4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
+
+    def _read(self) -> None:
+        while self._running:
+            try:
+                got = self.emulator.poll()
+            except (OSError, ValueError):
+                return
+            if got:
+                with self._out_lock:
+                    try:
+                        self._forward([command for _, command in got])
+                    except OSError:   # the far end went away (the sim stopped): keep recording
+                        self._out = None
+                with self._changed:
+                    self._commands.extend(got)
+                    self._changed.notify_all()
+            time.sleep(self._period)
+
+    def close(self) -> None:
+        super().close()
+        with self._out_lock:
+            if self._out is not None:
+                os.close(self._out)
+                self._out = None

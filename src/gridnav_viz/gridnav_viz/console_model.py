@@ -158,7 +158,7 @@ class ConsoleModel:
     def _meta(self) -> dict:
         s = self.spec
         return {"rows": s.rows, "cols": s.cols, "headings": list(s.headings),
-                "deltas": [list(d) for d in s.deltas], "states": list(ifc.FIREBIRD_STATES),
+                "deltas": [[int(dr), int(dc)] for dr, dc in s.deltas], "states": list(ifc.FIREBIRD_STATES),
                 "estop": ifc.FIREBIRD_ESTOP, "moving": ifc.FIREBIRD_MOVING, "idle": ifc.FIREBIRD_IDLE,
                 "disconnected": ifc.FIREBIRD_DISCONNECTED, "reset_available": self.reset_available}
 
@@ -168,8 +168,8 @@ class ConsoleModel:
             return {"known": False, "obstacles": [], "goal": [], "agent": None}
         bits = v.state.reshape(s.rows, s.cols, s.bits_per_cell)
         goal = [[int(r), int(c)] for r, c in zip(*bits[:, :, s.goal_bit].nonzero())]
-        return {"known": True, "obstacles": [list(o) for o in v.obstacles or ()], "goal": goal,
-                "agent": list(v.agent) if v.agent is not None else None}
+        return {"known": True, "obstacles": [[int(r), int(c)] for r, c in v.obstacles or ()], "goal": goal,
+                "agent": [int(v.agent[0]), int(v.agent[1])] if v.agent is not None else None}
 
     def _robot(self) -> dict:
         v = self.view

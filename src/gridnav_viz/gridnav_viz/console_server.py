@@ -57,6 +57,19 @@ def frame_message(number: int, stamp: float, jpeg: bytes) -> bytes:
     return FRAME_HEADER.pack(number & 0xFFFFFFFF, stamp) + jpeg
 
 
+def to_json(value) -> str:
+    """JSON text of a section: NaN and infinity as null, NumPy numbers as numbers."""
+    return json.dumps(finite(value), separators=(",", ":"), default=_plain)
+
+
+def _plain(value):
+    if hasattr(value, "item"):   # a NumPy scalar
+        return finite(value.item())
+    if hasattr(value, "tolist"):
+        return finite(value.tolist())
+    raise TypeError(f"a console section holds a {type(value).__name__}, which JSON cannot carry")
+
+
 def read_asset(name: str) -> bytes:
     return resources.files("gridnav_viz").joinpath(ASSET_FOLDER, name).read_bytes()
 
@@ -85,7 +98,7 @@ class _Client:
     def __init__(self, connection, number: int):
         self.connection = connection
         self.number = number
-        self.sections: dict[str, object] = {}
+        self.sections: dict[str, str] = {}   # name -> JSON text
         self.frame: bytes | None = None
         self.replies: list[str] = []
         self.wake = asyncio.Event()
@@ -103,7 +116,7 @@ class ConsoleServer:
         self.names = names
         self.on_control = on_control
         self.on_clients = on_clients or (lambda n: None)
-        self.sections: dict[str, object] = {}   # the newest of each: what a page that connects gets first
+        self.sections: dict[str, str] = {}      # the newest of each, as JSON: what a page that connects gets first
         self.clients: dict[int, _Client] = {}
         self.refused = 0                        # requests that failed the access checks
         self.frames_sent = 0
@@ -159,6 +172,8 @@ class ConsoleServer:
             return response(303, "signed in\n", extra=[("Location", decision.redirect),
                                                         ("Set-Cookie", decision.set_cookie),
                                                         ("Cache-Control", "no-store")])
+        if path == "/favicon.ico":
+            return response(204, b"")
         if path == SOCKET_PATH:
             return None if websocket else response(426, "this is the console's WebSocket\n")
         name = "index.html" if path in ("/", "/index.html") else path.removeprefix("/assets/")
@@ -195,7 +210,8 @@ class ConsoleServer:
                     await client.connection.send(text)
                 if client.sections:
                     sections, client.sections = client.sections, {}
-                    await client.connection.send(json.dumps({"type": "sections", "sections": sections}))
+                    body = ",".join(f"{json.dumps(name)}:{text}" for name, text in sections.items())
+                    await client.connection.send(f'{{"type":"sections","sections":{{{body}}}}}')
                 if client.frame is not None:
                     frame, client.frame = client.frame, None
                     await client.connection.send(frame)
@@ -203,6 +219,9 @@ class ConsoleServer:
                     self.frames_sent += 1
         except ConnectionClosed:
             pass
+        except Exception:   # noqa: BLE001: a bug here must not leave a page waiting on a silent socket
+            await client.connection.close(1011, "the console failed to send")
+            raise
 
     def _on_message(self, client: _Client, message) -> None:
         try:
@@ -229,11 +248,12 @@ class ConsoleServer:
 
     # -------------------------------------------------------------- the node's side (any thread)
     def publish(self, sections: dict) -> None:
-        """New values of some sections, to every page (JSON-able; NaN is sent as null)."""
-        text = finite(sections)
-        self._loop.call_soon_threadsafe(self._publish, text)
+        """New values of some sections, to every page (JSON-able, NumPy numbers too; NaN is sent as null).
+        Encoded here, in the caller's thread, so a value that cannot be sent fails where it was made."""
+        encoded = {name: to_json(value) for name, value in sections.items()}
+        self._loop.call_soon_threadsafe(self._publish, encoded)
 
-    def _publish(self, sections: dict) -> None:
+    def _publish(self, sections: dict[str, str]) -> None:
         self.sections.update(sections)
         for client in self.clients.values():
             client.sections.update(sections)
