@@ -132,6 +132,10 @@ def test_colcon_builds_every_package_as_a_ros_user_would(tmp_path):
             assert (tmp_path / "install" / package / "share" / package / "config" / config_file).is_file()
         assert (tmp_path / "install" / package / "share" / "ament_index" / "resource_index" / "packages"
                 / package).is_file()
+    # The lab console's page ships inside its package (package_data): no CDN, no build step.
+    from gridnav_viz.console_server import ASSETS
+    for name in ASSETS:
+        assert list((tmp_path / "install" / "gridnav_viz").rglob(f"gridnav_viz/console_assets/{name}")), name
 
 
 def test_the_old_command_names_say_where_they_went():

@@ -4,7 +4,8 @@
    start, a random obstacle count) with the trainer node, unless ``runs/quickstart`` already
    holds a policy trained with today's settings; print its test accuracy and path-cost ratio.
 2. Start the whole graph (sim in serial mode, perception, agent, Firebird bridge) with that
-   policy for a few episodes and print each one's outcome.
+   policy for a few episodes and print each one's outcome, with the lab console (bringup
+   ``--console``): its URL, with the token, is printed before the graph starts.
 
     ros2 run gridnav_bringup quickstart [--episodes N] [--loop-episodes K] [--retrain]
 """
@@ -13,11 +14,17 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
+import secrets
+import socket
 import sys
 from pathlib import Path
 
 from gridnav_agent.checkpoint import CheckpointError, load
 from gridnav_agent.presets import from_checkpoint, load_preset
+
+from gridnav_core import config
+from gridnav_core.node import CONSOLE_TOKEN_ENV
 
 from . import supervise
 
@@ -43,6 +50,19 @@ def last_test(run_dir: Path) -> dict | None:
     except OSError:
         return None
     return rows[-1] if rows else None
+
+
+def console_port() -> int:
+    """The console's own port (config/console.yaml) if it is free here, else one the system says is free."""
+    wanted = int(config.ros_parameters("console.yaml", "console")["port"])
+    for port in (wanted, 0):
+        with socket.socket() as probe:
+            try:
+                probe.bind(("127.0.0.1", port if port > 0 else 0))
+            except OSError:
+                continue
+            return probe.getsockname()[1]
+    raise supervise.SuperviseError("no free TCP port on 127.0.0.1 for the lab console")
 
 
 def main(argv=None) -> int:
@@ -90,8 +110,13 @@ def quickstart(args) -> int:
           flush=True)
     print(f"== closed loop: sim (serial mode) -> camera -> perception -> agent -> Firebird bridge -> serial bytes, "
           f"{args.loop_episodes} episodes. In another terminal: `. .venv/bin/activate; ros2 node list`", flush=True)
+    # The console's token is made here, so its URL can be printed before the graph starts.
+    port, token = console_port(), secrets.token_urlsafe(24)
+    print(f"== lab console: open http://127.0.0.1:{port}/?token={token} in a browser on this machine to watch the "
+          "loop and stop the robot (E-STOP); it serves while the loop runs (docs/console.md)", flush=True)
     return supervise.run_to_end([supervise.find_executable("bringup"), "--policy", str(policy),
-                                 "--episodes", str(args.loop_episodes)])
+                                 "--episodes", str(args.loop_episodes), "--console", str(port)],
+                                env={**os.environ, CONSOLE_TOKEN_ENV: token})
 
 
 if __name__ == "__main__":

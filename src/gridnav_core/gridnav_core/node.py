@@ -36,6 +36,10 @@ LIFELINE_ENV = "GRIDNAV_LIFELINE_FD"
 #: ``FD:PERIOD`` of a supervisor's heartbeat pipe (gridnav_bringup.supervise): the node writes a
 #: byte to FD every PERIOD seconds from its executor, so a frozen or hung process is noticed.
 HEARTBEAT_ENV = "GRIDNAV_HEARTBEAT"
+#: The lab console's token, when whoever starts the console must know it first (the quickstart
+#: prints the console's URL before the graph starts); otherwise the console makes a random one.
+#: An environment variable, not a parameter: `ros2 param get` would show a parameter to the graph.
+CONSOLE_TOKEN_ENV = "GRIDNAV_CONSOLE_TOKEN"
 
 
 #: Parameters every rclpy node declares itself; a `ros2 param dump` file lists them, and it

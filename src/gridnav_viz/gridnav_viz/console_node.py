@@ -165,7 +165,7 @@ class ConsoleNode(Node):
         self.get_logger().info(f"console: {control}: {'done' if success else 'refused'}: {message}")
 
     def _name(self, service: ifc.Service) -> str:
-        return self._callers[service.name].srv_name
+        return self.resolve_service_name(service.name)   # /robot1/firebird/estop under a namespace
 
     # ------------------------------------------------------------------ the timer: act
     def _tick(self) -> None:

@@ -63,9 +63,7 @@ def to_json(value) -> str:
 
 
 def _plain(value):
-    if hasattr(value, "item"):   # a NumPy scalar
-        return finite(value.item())
-    if hasattr(value, "tolist"):
+    if hasattr(value, "tolist"):   # a NumPy array or scalar
         return finite(value.tolist())
     raise TypeError(f"a console section holds a {type(value).__name__}, which JSON cannot carry")
 
@@ -140,7 +138,8 @@ class ConsoleServer:
         try:
             self._loop.run_until_complete(self._start(0 if port == -1 else port))
         except (OSError, OverflowError, ValueError) as exc:
-            failure.append(OSError(getattr(exc, "strerror", None) or str(exc)))
+            # asyncio says "error while attempting to bind on address (...): address already in use"
+            failure.append(OSError(str(exc).rsplit("): ", 1)[-1]))
             started.set()
             return
         started.set()

@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+from gridnav_core.node import CONSOLE_TOKEN_ENV
+
 NODE_NAME = "console"
 PARAMETERS_FILE = "console.yaml"
 #: The path's rules are the live view's (config/viz.yaml): one source for both views.
 VIZ_PATH_PARAMETERS = ("jump_cells", "min_step_cells", "pose_timeout_s")
-#: An environment variable that gives the token instead of a fresh random one (quickstart prints the
-#: URL before the console starts). Not a parameter: `ros2 param get` would show it to anyone on the graph.
-TOKEN_ENV = "GRIDNAV_CONSOLE_TOKEN"
+#: Gives the token instead of a fresh random one (gridnav_core.node.CONSOLE_TOKEN_ENV).
+TOKEN_ENV = CONSOLE_TOKEN_ENV
 MIN_TOKEN_LENGTH = 16
 
 DESCRIPTIONS = {
