@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/loop_latency.py [--samples 300] [--sizes 640x512 320x256]
         [--modes separate composed]
+    .venv/bin/python bench/loop_latency.py --console [--rounds 4]   (with and without the lab console, interleaved)
 
 The real perception, agent and Firebird bridge run; this script is the camera and the
 robot. It publishes /camera/image_raw at 30 Hz and holds the slave end of a
@@ -13,6 +14,12 @@ sent to the moment the move's first motor byte is read from the pseudo-terminal.
 *separate*: perception and the agent are processes of their own; *composed*: they are
 nodes of this process, in the camera's executor (what the container runs). Writes
 docs/bench/loop_latency.md. Goal (issue 12): p95 at most 15 ms at 640x512.
+
+``--console``: each size and mode runs ``--rounds`` times without and ``--rounds`` times with
+the lab console (its node, and a headless Chromium holding its page, so the console reads,
+scales and encodes every camera frame and the browser draws it), one after the other in turns,
+and the samples of each are pooled; writes docs/bench/loop_latency_console.md. Goal (issue 25):
+p95 at most 1 ms more with the console. Needs Chromium and Selenium (``make test-console``).
 """
 
 from __future__ import annotations
@@ -150,7 +157,43 @@ class BenchCamera:
             self.pub.publish(msg)
 
 
-def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool) -> dict:
+class ConsolePage:
+    """The lab console's node and a headless Chromium on its page, for as long as a run lasts."""
+
+    def __init__(self, env: dict, log: Path):
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test_console"))
+        from console_session import URL_LINE, chromium
+
+        self.process = supervise.Process([supervise.find_executable("console"), "--ros-args", "-p", "port:=-1"],
+                                         env=env, log_path=log)
+        deadline = time.monotonic() + 60
+        while not (match := URL_LINE.search(self.process.output())):
+            if time.monotonic() > deadline or not self.process.alive():
+                raise SystemExit(f"loop_latency: the console did not start:\n{self.process.output()[-2000:]}")
+            time.sleep(0.05)
+        self.profile = tempfile.mkdtemp(prefix="gridnav-chromium-")
+        self.driver = chromium(Path(self.profile))
+        self.driver.get(match.group(1))
+        deadline = time.monotonic() + 60   # the page connected and drawing frames before the samples count
+        while self.frames() < 5:
+            if time.monotonic() > deadline:
+                raise SystemExit("loop_latency: the console's page drew no camera frame within 60 s")
+            time.sleep(0.1)
+
+    def frames(self) -> int:
+        return int(self.driver.execute_script("return window.gridnavConsole.frames"))
+
+    def close(self) -> None:
+        self.driver.quit()
+        self.process.interrupt()
+        self.process.stop(10.0)
+        self.process.finish_output()
+
+
+def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool,
+        console: bool = False) -> dict:
     width, height = size
     spec = GridSpec.from_config()
     renderer = ArenaRenderer(spec, RenderStyle.from_config(width=width, height=height))
@@ -168,7 +211,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
     mode = "composed" if composed else "separate"
     logdir = os.environ.get("LOOP_LATENCY_LOGS")   # a folder to keep the nodes' output in, for diagnosis
     logs = {name: (Path(logdir) if logdir else Path(tempfile.mkdtemp())) / f"{name}-{width}x{height}-{mode}.log"
-            for name in ("perception", "agent", "firebird_bridge")}
+            for name in ("perception", "agent", "firebird_bridge", "console")}
     perception_params = {"image_width": width, "image_height": height,
                          "arena_corners": [0.0, 0.0, float(width), 0.0, float(width), float(height), 0.0, float(height)]}
     agent_params = {"policy": str(policy)}
@@ -202,6 +245,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
         executor.add_node(n)
 
     spinner = spin_in_background(executor, ctx, period=0.01)
+    page = ConsolePage(env, logs["console"]) if console else None
     deadline = time.perf_counter() + 60 + samples * 1.0
     try:
         while time.perf_counter() < deadline:
@@ -210,6 +254,9 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
                     break
             time.sleep(0.05)
     finally:
+        shown = page.frames() if page is not None else None
+        if page is not None:
+            page.close()
         for p in procs:
             p.interrupt()
         for p in procs:
@@ -231,7 +278,8 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
                          "allowed; the agent stopped acting (is its policy or tracker waiting on something?)")
     ms = np.array(latencies[5:]) * 1e3   # the first few include discovery and warm-up
     hop_ms = np.median(np.array(hops[5:]) * 1e3, axis=0)
-    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late,
+    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late, "ms": ms.tolist(),
+            "console": console, "frames_shown": shown,
             "hops": hop_ms.tolist(), "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
             "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
@@ -256,7 +304,13 @@ def main() -> int:
                              "memory); writes docs/bench/loop_latency_profile.md instead. 'builtin': Fast DDS's own "
                              "transports on every interface, as before gridnav's localhost profile "
                              "(docs/bench/loop_latency_builtin.md)")
+    parser.add_argument("--console", action="store_true",
+                        help="with and without the lab console and a page in Chromium, interleaved "
+                             "(docs/bench/loop_latency_console.md)")
+    parser.add_argument("--rounds", type=int, default=4, help="with --console: runs of each, taken in turns")
     args = parser.parse_args()
+    if args.console:
+        return console_comparison(args)
     with tempfile.TemporaryDirectory() as tmp:
         if args.fastdds_profile == "builtin":   # a default profile that changes nothing: Fast DDS's own transports
             builtin = Path(tmp) / "builtin.xml"
@@ -313,6 +367,57 @@ def main() -> int:
                      f"{'met' if r['p95'] <= GOAL_P95_MS else 'NOT met'}.")
     fragment.write("loop_latency_builtin.md" if builtin else "loop_latency_profile.md" if profile
                    else "loop_latency.md", lines)
+    return 0
+
+
+GOAL_CONSOLE_MS = 1.0
+
+
+def console_comparison(args) -> int:
+    """Each size and mode without and with the console, ``--rounds`` runs of each in turns, samples pooled."""
+    per_run = max(20, args.samples // args.rounds)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = make_policy(Path(tmp))
+        domain = supervise.claim_domain().domain
+        for size in args.sizes:
+            w, h = (int(x) for x in size.split("x"))
+            for mode in args.modes:
+                pooled = {False: [], True: []}
+                shown = []
+                for r in range(args.rounds):
+                    for with_console in (False, True):
+                        res = run((w, h), per_run, policy, domain, composed=mode == "composed", console=with_console)
+                        pooled[with_console] += res["ms"]
+                        if with_console:
+                            shown.append(res["frames_shown"])
+                        print(f"{size} {mode} round {r + 1} {'with' if with_console else 'without'} the console: "
+                              f"{res['samples']} samples, p95 {res['p95']:.1f} ms", flush=True)
+                stats = {k: (np.median(v), np.percentile(v, 95), np.max(v), len(v)) for k, v in pooled.items()}
+                rows.append((size, mode, stats, shown))
+    lines = ["# Loop latency with and without the lab console", "",
+             f"Command: `.venv/bin/python bench/loop_latency.py --console --rounds {args.rounds} --samples "
+             f"{args.samples} --sizes {' '.join(args.sizes)} --modes {' '.join(args.modes)}`  ",
+             fragment.machine("Fast DDS (rmw_fastrtps_cpp)", "headless Chromium (Debian) through Selenium"), "",
+             "The loop of loop_latency.md (camera at 30 Hz, perception, agent, Firebird bridge; frame to first motor "
+             "byte), run without and with the lab console in turns, "
+             f"{args.rounds} runs of each of {per_run} samples (the first 5 of each run dropped), pooled. *With*: "
+             "the console node reads every camera frame, scales it to 480 pixels wide, encodes it as JPEG and sends "
+             "it to a headless Chromium that holds the page and draws it, with the grid, path and charts; all on "
+             "the same 2 cores as the loop.", "",
+             "| frame size | mode | console | samples | median | p95 | max | page frames drawn |",
+             "|---|---|---|---|---|---|---|---|"]
+    verdicts = []
+    for size, mode, stats, shown in rows:
+        for with_console in (False, True):
+            med, p95, mx, n = stats[with_console]
+            lines.append(f"| {size} | {mode} | {'with' if with_console else 'without'} | {n} | {med:.1f} ms | "
+                         f"{p95:.1f} ms | {mx:.1f} ms | {sum(shown) if with_console else ''} |")
+        more = stats[True][1] - stats[False][1]
+        verdicts.append(f"- {size}, {mode}: p95 {more:+.1f} ms with the console: "
+                        f"{'met' if more <= GOAL_CONSOLE_MS else 'NOT met'}.")
+    lines += ["", f"Goal: p95 at most {GOAL_CONSOLE_MS:g} ms more with the console.", *verdicts]
+    fragment.write("loop_latency_console.md", lines)
     return 0
 
 

@@ -79,6 +79,7 @@ class ConsoleNode(Node):
         self._camera_msg = None
         self._frames = 0
         self.frames_sent = 0
+        self.frames_in = 0        # camera frames heard (a newer one may replace one before the tick sends it)
         self.controls_done = 0
         self._cv2 = None
 
@@ -114,6 +115,7 @@ class ConsoleNode(Node):
 
     def _on_camera(self, msg) -> None:
         self._camera_msg = msg   # the newest only; the tick sends it
+        self.frames_in += 1
 
     def _on_clients(self, count: int) -> None:   # the server's thread
         self._pages = count
@@ -237,7 +239,8 @@ class ConsoleNode(Node):
         level = diagnostics.OK
         message = f"{self._pages} page(s) connected"
         return diagnostics.status(self.get_name(), level, message, {
-            "pages": self._pages, "frames sent": self.frames_sent, "controls": self.controls_done,
+            "pages": self._pages, "camera frames": self.frames_in, "frames sent": self.frames_sent,
+            "frames to pages": self.server.frames_sent, "controls": self.controls_done,
             "refused requests": self.server.refused, "port": self.server.port})
 
     def close(self) -> None:

@@ -80,7 +80,7 @@ function decode(buffer) {
   decoding = true;
   const view = new DataView(buffer);
   const number = view.getUint32(0, true), stamp = view.getFloat64(4, true);
-  createImageBitmap(new Blob([buffer.slice(12)], {type: "image/jpeg"})).then((bitmap) => {
+  createImageBitmap(new Blob([new Uint8Array(buffer, 12)], {type: "image/jpeg"})).then((bitmap) => {
     const canvas = $("camera");
     if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
       canvas.width = bitmap.width; canvas.height = bitmap.height;
