@@ -59,6 +59,12 @@ bench: $(STAMP)
 	$(PY) bench/loop_latency.py --modes separate --fastdds-profile builtin
 	$(PY) bench/learning.py
 	$(PY) bench/paper_preset_time.py
+	# The lab console's figures need the browser of `make test-console`; without it they are left out.
+	if command -v chromium >/dev/null && command -v chromedriver >/dev/null; then \
+		$(PY) -m pip install --quiet -r requirements-console.txt && \
+		$(PY) bench/console.py && \
+		$(PY) bench/loop_latency.py --console --sizes 640x512 --modes separate; \
+	fi
 	$(PY) bench/collect.py
 
 clean:

@@ -227,3 +227,18 @@ def test_a_mode_whose_entry_is_missing_names_it(tmp_path):
     args = parse_args(["--config", str(path)])
     with pytest.raises(BringupError, match=r"no node named 'sim'; bringup needs the sim \(or --camera\)$"):
         plan_graph(args, load_file(args)[1], path, tmp_path)
+
+
+def test_console_starts_the_console_node_with_its_port_and_address(tmp_path):
+    (tmp_path / "p.pt").write_bytes(b"")
+
+    def plan(*argv):
+        args = parse_args(["--policy", str(tmp_path / "p.pt"), *argv])
+        path, data = load_file(args)
+        return {n["name"]: n for n in plan_graph(args, data, path, tmp_path)[0]}
+
+    assert "console" not in plan()
+    assert plan("--console")["console"]["parameters"] == {}   # the node's own port and address
+    nodes = plan("--console", "9100", "--console-bind", "0.0.0.0", "--compose")
+    assert nodes["console"]["parameters"] == {"port": 9100, "bind": "0.0.0.0"}
+    assert nodes["console"]["argv"][0].endswith("console")

@@ -18,7 +18,8 @@ and no timed assertion:
 - a click on E-STOP puts the stop byte last on the line and the bridge reports ``estop``;
 - resume while the stop is engaged is refused, and the page says so;
 - the release (two clicks) leaves the robot still and the agent paused, until resume;
-- resume moves the robot again; Ctrl-C then ends bringup cleanly.
+- resume moves the robot again; Space stops it again, even with the focus on a button;
+- Ctrl-C then ends bringup cleanly.
 
 How fast the click reaches the line, and the page's frame rate: bench/console.py.
 """
@@ -223,6 +224,12 @@ def test_the_console_shows_the_run_and_its_controls_stop_release_and_resume_the_
         driver.find_element("id", "resume").click()
         assert wait_for_motion(graph.tap, 60, since=resumed) is not None, f"no move after resume\n{log()}"
         wait_until(lambda: text_of(driver, "agent-status") == "running", 30, "the page did not show the agent running")
+        # ---- Space stops it wherever the focus is: here on Resume, which must not take the key
+        from selenium.webdriver.common.keys import Keys
+        pressed = time.monotonic()
+        driver.switch_to.active_element.send_keys(Keys.SPACE)
+        probe.wait_for(ifc.FIREBIRD_STATUS.absolute(), lambda m: m.data == ifc.FIREBIRD_ESTOP, timeout=30, since=pressed)
+        assert graph.tap.wait_for(lambda log: next((t for t, c in log if t >= pressed and c == "stop"), None), 30)
         shot = tmp_path / "console.png"
         driver.save_screenshot(str(shot))
         assert shot.stat().st_size > 10_000

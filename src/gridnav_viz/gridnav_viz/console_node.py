@@ -153,8 +153,10 @@ class ConsoleNode(Node):
         future.add_done_callback(lambda f: self._done(control, f, reply, note))
 
     def _done(self, control: str, future, reply, note: str) -> None:
+        if future.cancelled():
+            return   # the tick gave up on it and has answered already
         self._pending = [x for x in self._pending if x[2] is not future]
-        result = future.result() if not future.cancelled() else None
+        result = future.result()
         if result is None:
             self._answer(control, reply, False, "the service failed to answer")
             return
@@ -229,7 +231,7 @@ class ConsoleNode(Node):
         h, w = pixels.shape[:2]
         if w > self.p.camera_width:
             size = (self.p.camera_width, max(1, round(h * self.p.camera_width / w)))
-            pixels = cv2.resize(pixels, size, interpolation=cv2.INTER_AREA)
+            pixels = cv2.resize(pixels, size, interpolation=cv2.INTER_LINEAR)   # INTER_AREA: 5x the time at 3/4
         ok, data = cv2.imencode(".jpg", pixels, [cv2.IMWRITE_JPEG_QUALITY, self.p.jpeg_quality])
         if not ok:
             raise ImageError(f"cannot encode a {w}x{h} frame as JPEG")

@@ -267,7 +267,12 @@ function renderAges() {
   }
 }
 
+let shownQ = null;
+
 function renderQ(q) {
+  const key = JSON.stringify(q);
+  if (key === shownQ) return;   // the pose changes 15 times a second, the Q-values once a move
+  shownQ = key;
   const bars = $("q-bars"), body = $("q-table").tBodies[0];
   bars.replaceChildren(); body.replaceChildren();
   $("q-greedy").textContent = q && q.greedy !== null ? `best ${q.headings[q.greedy]}` : "";
@@ -321,11 +326,16 @@ control("release", () => {
 control("pause", () => send("pause"));
 control("resume", () => send("resume"));
 control("next_episode", () => send("next_episode"));
-document.addEventListener("keydown", (event) => {   // Space stops, as in bringup's terminal
-  if (event.code === "Space" && !event.repeat && event.target === document.body) {
-    event.preventDefault();
-    $("estop").click();
-  }
-});
+// Space stops, as in bringup's terminal, wherever the focus is: a focused button (Resume, say)
+// must not take the Space that a person pressed to stop the robot (buttons act on Space's keyup).
+document.addEventListener("keydown", (event) => {
+  if (event.code !== "Space") return;
+  event.preventDefault();
+  event.stopPropagation();
+  if (!event.repeat) $("estop").click();
+}, true);
+document.addEventListener("keyup", (event) => {
+  if (event.code === "Space") { event.preventDefault(); event.stopPropagation(); }
+}, true);
 
 connect();
