@@ -97,16 +97,18 @@ class Diagnostics:
 
 def measure_frames(driver, diagnostics: Diagnostics, window: float) -> dict:
     wait_until(lambda: driver.execute_script("return window.gridnavConsole.frames") > 10, 60, "no camera frames drawn")
-    start_wall, start = time.time(), time.monotonic()
-    received0 = driver.execute_script("return window.gridnavConsole.framesReceived")
+    now = "performance.timeOrigin + performance.now()"
+    # The page's own clock and counters, each read in one script: a WebDriver call can take a second here.
+    page_start, received0 = driver.execute_script(f"return [{now}, window.gridnavConsole.framesReceived]")
+    start = time.monotonic()
     time.sleep(window)   # the window is the measurement
-    end_wall, end = time.time(), time.monotonic()
-    log = driver.execute_script("return window.gridnavConsole.frameLog")
-    received = driver.execute_script("return window.gridnavConsole.framesReceived") - received0
-    drawn = sum(1 for _, _, at in log if start_wall * 1000 <= at <= end_wall * 1000)
-    camera = diagnostics.mean_fps(start, end)
-    return {"window": end - start, "drawn": drawn, "received": received, "drawn_hz": drawn / (end - start),
-            "camera_hz": camera, "console": diagnostics.console_counts(start, end)}
+    end = time.monotonic()
+    page_end, received1, log = driver.execute_script(
+        f"return [{now}, window.gridnavConsole.framesReceived, window.gridnavConsole.frameLog]")
+    seconds = (page_end - page_start) / 1000
+    drawn = sum(1 for _, _, at in log if page_start <= at <= page_end)
+    return {"window": seconds, "drawn": drawn, "received": received1 - received0, "drawn_hz": drawn / seconds,
+            "camera_hz": diagnostics.mean_fps(start, end), "console": diagnostics.console_counts(start, end)}
 
 
 def measure_clicks(driver, graph: ConsoleGraph, clicks: int) -> list[dict]:
