@@ -15,10 +15,11 @@ sent to the moment the move's first motor byte is read from the pseudo-terminal.
 nodes of this process, in the camera's executor (what the container runs). Writes
 docs/bench/loop_latency.md. Goal (issue 12): p95 at most 15 ms at 640x512.
 
-``--console``: each size and mode runs ``--rounds`` times without and ``--rounds`` times with
-the lab console (its node, and a headless Chromium holding its page, so the console reads,
-scales and encodes every camera frame and the browser draws it), one after the other in turns,
-and the samples of each are pooled; writes docs/bench/loop_latency_console.md. Goal (issue 25):
+``--console``: each size and mode runs ``--rounds`` times each without the lab console, with it
+and a headless Chromium holding its page (the console reads, scales and encodes every camera
+frame and the browser draws it), and with it and a page but no camera (``camera_width:=0``),
+one after the other in turns, and the samples of each are pooled; writes
+docs/bench/loop_latency_console.md. Goal (issue 25):
 p95 at most 1 ms more with the console. Needs Chromium and Selenium (``make test-console``).
 """
 
@@ -160,14 +161,14 @@ class BenchCamera:
 class ConsolePage:
     """The lab console's node and a headless Chromium on its page, for as long as a run lasts."""
 
-    def __init__(self, env: dict, log: Path):
+    def __init__(self, env: dict, log: Path, camera: bool = True):
         import sys
 
         sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test_console"))
         from console_session import URL_LINE, chromium
 
-        self.process = supervise.Process([supervise.find_executable("console"), "--ros-args", "-p", "port:=-1"],
-                                         env=env, log_path=log)
+        self.process = supervise.Process([supervise.find_executable("console"), "--ros-args", "-p", "port:=-1",
+                                          *([] if camera else ["-p", "camera_width:=0"])], env=env, log_path=log)
         deadline = time.monotonic() + 60
         while not (match := URL_LINE.search(self.process.output())):
             if time.monotonic() > deadline or not self.process.alive():
@@ -176,10 +177,10 @@ class ConsolePage:
         self.profile = tempfile.mkdtemp(prefix="gridnav-chromium-")
         self.driver = chromium(Path(self.profile))
         self.driver.get(match.group(1))
-        deadline = time.monotonic() + 60   # the page connected and drawing frames before the samples count
-        while self.frames() < 5:
+        deadline = time.monotonic() + 60   # the page connected (and drawing frames) before the samples count
+        while not (self.frames() >= 5 if camera else self.driver.execute_script("return window.gridnavConsole.connected")):
             if time.monotonic() > deadline:
-                raise SystemExit("loop_latency: the console's page drew no camera frame within 60 s")
+                raise SystemExit("loop_latency: the console's page did not connect (or draw a frame) within 60 s")
             time.sleep(0.1)
 
     def frames(self) -> int:
@@ -193,7 +194,9 @@ class ConsolePage:
 
 
 def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool,
-        console: bool = False) -> dict:
+        console: str | None = None) -> dict:
+    """One run; ``console``: None (no console), "camera" (the console and a page showing the camera) or
+    "no camera" (the console with camera_width 0: the page shows everything but the camera)."""
     width, height = size
     spec = GridSpec.from_config()
     renderer = ArenaRenderer(spec, RenderStyle.from_config(width=width, height=height))
@@ -245,7 +248,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
         executor.add_node(n)
 
     spinner = spin_in_background(executor, ctx, period=0.01)
-    page = ConsolePage(env, logs["console"]) if console else None
+    page = ConsolePage(env, logs["console"], camera=console == "camera") if console else None
     deadline = time.perf_counter() + 60 + samples * 1.0
     try:
         while time.perf_counter() < deadline:
@@ -373,8 +376,12 @@ def main() -> int:
 GOAL_CONSOLE_MS = 1.0
 
 
+CONDITIONS = (None, "camera", "no camera")
+
+
 def console_comparison(args) -> int:
-    """Each size and mode without and with the console, ``--rounds`` runs of each in turns, samples pooled."""
+    """Each size and mode without the console, with it and a page showing the camera, and with it and a page
+    without the camera: ``--rounds`` runs of each, in turns, samples pooled."""
     per_run = max(20, args.samples // args.rounds)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -383,42 +390,48 @@ def console_comparison(args) -> int:
         for size in args.sizes:
             w, h = (int(x) for x in size.split("x"))
             for mode in args.modes:
-                pooled = {False: [], True: []}
+                pooled = {c: [] for c in CONDITIONS}
                 shown = []
                 for r in range(args.rounds):
-                    for with_console in (False, True):
-                        res = run((w, h), per_run, policy, domain, composed=mode == "composed", console=with_console)
-                        pooled[with_console] += res["ms"]
-                        if with_console:
+                    for condition in CONDITIONS:
+                        res = run((w, h), per_run, policy, domain, composed=mode == "composed", console=condition)
+                        pooled[condition] += res["ms"]
+                        if condition == "camera":
                             shown.append(res["frames_shown"])
-                        print(f"{size} {mode} round {r + 1} {'with' if with_console else 'without'} the console: "
-                              f"{res['samples']} samples, p95 {res['p95']:.1f} ms", flush=True)
-                stats = {k: (np.median(v), np.percentile(v, 95), np.max(v), len(v)) for k, v in pooled.items()}
+                        print(f"{size} {mode} round {r + 1}, {name(condition)}: {res['samples']} samples, "
+                              f"p95 {res['p95']:.1f} ms", flush=True)
+                stats = {c: (np.median(v), np.percentile(v, 95), np.max(v), len(v)) for c, v in pooled.items()}
                 rows.append((size, mode, stats, shown))
     lines = ["# Loop latency with and without the lab console", "",
              f"Command: `.venv/bin/python bench/loop_latency.py --console --rounds {args.rounds} --samples "
              f"{args.samples} --sizes {' '.join(args.sizes)} --modes {' '.join(args.modes)}`  ",
              fragment.machine("Fast DDS (rmw_fastrtps_cpp)", "headless Chromium (Debian) through Selenium"), "",
              "The loop of loop_latency.md (camera at 30 Hz, perception, agent, Firebird bridge; frame to first motor "
-             "byte), run without and with the lab console in turns, "
-             f"{args.rounds} runs of each of {per_run} samples (the first 5 of each run dropped), pooled. *With*: "
-             "the console node reads every camera frame, scales it to 480 pixels wide, encodes it as JPEG and sends "
-             "it to a headless Chromium that holds the page and draws it, with the grid, path and charts; all on "
-             "the same 2 cores as the loop.", "",
+             f"byte), in turns without the console, with it and a page showing the camera, and with it and a page "
+             f"without the camera (`camera_width:=0`): {args.rounds} runs of each of {per_run} samples (the first 5 "
+             "of each run dropped), pooled. With the camera, the console node reads every camera frame (a second "
+             "reader of 1 MB frames), scales it to 480 pixels wide, encodes it as JPEG and sends it to a headless "
+             "Chromium that holds the page and draws it; without, it reads only the small topics. All on the same "
+             "2 cores as the loop.", "",
              "| frame size | mode | console | samples | median | p95 | max | page frames drawn |",
              "|---|---|---|---|---|---|---|---|"]
     verdicts = []
     for size, mode, stats, shown in rows:
-        for with_console in (False, True):
-            med, p95, mx, n = stats[with_console]
-            lines.append(f"| {size} | {mode} | {'with' if with_console else 'without'} | {n} | {med:.1f} ms | "
-                         f"{p95:.1f} ms | {mx:.1f} ms | {sum(shown) if with_console else ''} |")
-        more = stats[True][1] - stats[False][1]
-        verdicts.append(f"- {size}, {mode}: p95 {more:+.1f} ms with the console: "
-                        f"{'met' if more <= GOAL_CONSOLE_MS else 'NOT met'}.")
+        for condition in CONDITIONS:
+            med, p95, mx, n = stats[condition]
+            lines.append(f"| {size} | {mode} | {name(condition)} | {n} | {med:.1f} ms | {p95:.1f} ms | {mx:.1f} ms | "
+                         f"{sum(shown) if condition == 'camera' else ''} |")
+        for condition in CONDITIONS[1:]:
+            more = stats[condition][1] - stats[None][1]
+            verdicts.append(f"- {size}, {mode}, {name(condition)}: p95 {more:+.1f} ms against without: "
+                            f"{'met' if more <= GOAL_CONSOLE_MS else 'NOT met'}.")
     lines += ["", f"Goal: p95 at most {GOAL_CONSOLE_MS:g} ms more with the console.", *verdicts]
     fragment.write("loop_latency_console.md", lines)
     return 0
+
+
+def name(condition: str | None) -> str:
+    return "without" if condition is None else f"with, {condition}"
 
 
 if __name__ == "__main__":
