@@ -21,10 +21,12 @@
     # and addresses are always accepted; any other Host header gets 403.
     allowed_hosts: ""
     # --- what goes to the page ---------------------------------------------
-    # Times per second the node sends what changed (grid, robot, charts,
-    # reports) and looks for a new camera frame. Above the camera's rate, so
-    # each frame goes out in the tick after it came.
-    rate_hz: 30.0
+    # Times per second the node sends what changed (grid, robot, path,
+    # charts, reports); each change redraws part of the page.
+    rate_hz: 10.0
+    # Times per second it looks for a new camera frame and sends it: above
+    # the camera's rate, so each frame goes out soon after it came.
+    camera_check_hz: 30.0
     # Width in pixels of the camera picture sent to the page (scaled down,
     # aspect kept; a narrower frame is sent as it is). 0: no camera.
     camera_width: 480

@@ -197,9 +197,9 @@ def parameters(**changed):
 
 def test_the_shipped_parameters_pass_and_bad_ones_are_named():
     assert console_settings.check(parameters()) == []
-    problems = console_settings.check(parameters(port=0, bind=" ", rate_hz=0.0, camera_width=5, jpeg_quality=101,
+    problems = console_settings.check(parameters(port=0, bind=" ", rate_hz=0.0, camera_check_hz=-1.0, camera_width=5, jpeg_quality=101,
                                                  path_points=1))
-    assert [p.split()[0] for p in problems] == ["port", "bind", "rate_hz", "camera_width", "jpeg_quality",
+    assert [p.split()[0] for p in problems] == ["port", "bind", "rate_hz", "camera_check_hz", "camera_width", "jpeg_quality",
                                                 "path_points"]
     assert console_settings.check_token("short") is not None and console_settings.check_token(TOKEN) is None
     assert console_settings.extra_hosts(" a.local, ,b ") == ["a.local", "b"]

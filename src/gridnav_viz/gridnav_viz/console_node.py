@@ -17,9 +17,10 @@ bridge's status. Its controls call the graph's services (gridnav_core.interfaces
 - **next episode**: the sim's ``reset``, offered only while a sim serves it.
 
 Callbacks store what came; a timer (``rate_hz``) feeds it to
-:class:`gridnav_viz.console_model.ConsoleModel` and sends the sections that changed. A
-control wakes the executor at once (a guard condition), so a click reaches the bridge
-without waiting for a tick. The camera is read only while a page is connected.
+:class:`gridnav_viz.console_model.ConsoleModel` and sends the sections that changed, another
+(``camera_check_hz``) the newest camera frame. A control wakes the executor at once (a guard
+condition), so a click reaches the bridge without waiting for a tick. The camera is read only
+while a page is connected.
 """
 
 from __future__ import annotations
@@ -100,6 +101,8 @@ class ConsoleNode(Node):
         except ServerError as exc:
             raise ParameterError(f"{settings.NODE_NAME}: {exc} (-p port:=-1 takes any free port)") from None
         self.timer = self.create_timer(1.0 / p.rate_hz, self._tick)
+        if p.camera_width > 0:
+            self.camera_timer = self.create_timer(1.0 / p.camera_check_hz, self._send_camera)
         publish_diagnostics(self, p.diagnostics_period_s, self._report)
         self.get_logger().info(f"console: open {self.server.url}")
         if not is_loopback(p.bind):
@@ -189,7 +192,6 @@ class ConsoleNode(Node):
         if changed:
             self.server.publish(self.model.sections(sorted(changed)))
         self._follow_clients()
-        self._send_camera()
 
     def _ignore(self, kind: str, exc: Exception) -> None:
         problem = f"{kind} {getattr(exc, 'kind', '')}".strip()

@@ -20,7 +20,8 @@ DESCRIPTIONS = {
     "bind": "address the server listens on (127.0.0.1: this machine only; 0.0.0.0: every interface)",
     "allowed_hosts": "further names the page may be opened by, comma-separated (the loopback names, the bind "
                      "address and with 0.0.0.0 this machine's names are always accepted)",
-    "rate_hz": "times per second the node sends what changed and looks for a new camera frame",
+    "rate_hz": "times per second the node sends what changed (grid, robot, path, charts, reports)",
+    "camera_check_hz": "times per second it looks for a new camera frame and sends it (above the camera's rate)",
     "camera_width": "width in pixels of the camera picture sent to the page; 0: no camera",
     "jpeg_quality": "JPEG quality 1..100 of the camera picture",
     "episode_history": "episodes kept for the charts",
@@ -39,7 +40,7 @@ def check(p: SimpleNamespace) -> list[str]:
         problems.append(f"port must be a TCP port 1..65535 or -1 (any free port), got {p.port}")
     if not p.bind.strip():
         problems.append("bind must name an address to listen on (127.0.0.1, 0.0.0.0, ...)")
-    for name in ("rate_hz", "service_timeout_s", "log_throttle_s"):
+    for name in ("rate_hz", "camera_check_hz", "service_timeout_s", "log_throttle_s"):
         value = getattr(p, name)
         if not (math.isfinite(value) and value > 0):
             problems.append(f"{name} must be a positive number, got {value}")

@@ -263,7 +263,9 @@ function renderAges() {
   if (stats.nodesReceivedAt === undefined) return;
   const now = stats.nodesNow + (Date.now() / 1000 - stats.nodesReceivedAt);   // the node's clock
   for (const tr of $("nodes").tBodies[0].rows) {
-    tr.querySelector(".age").textContent = `${Math.max(0, now - Number(tr.dataset.at)).toFixed(0)} s`;
+    const age = Math.max(0, now - Number(tr.dataset.at));
+    tr.querySelector(".age").textContent = `${age.toFixed(0)} s`;
+    tr.classList.toggle("stale", age > 5);   // about once a second is what every node reports
   }
 }
 
