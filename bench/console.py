@@ -22,6 +22,8 @@ Writes docs/bench/console.md (``--out``).
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import statistics
 import sys
 import tempfile
@@ -95,20 +97,50 @@ class Diagnostics:
         rclpy.try_shutdown(context=self.context)
 
 
-def measure_frames(driver, diagnostics: Diagnostics, window: float) -> dict:
+def cpu_seconds(pids) -> float:
+    """User and system CPU seconds the processes have used so far (those gone count 0)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])   # utime, stime
+    return total / tick
+
+
+def processes(graph: ConsoleGraph, profile: Path) -> dict[str, list[int]]:
+    """The pids of the graph's nodes (bringup's "started NAME (pid N)" lines) and of the Chromium on ``profile``."""
+    found = {name: [int(pid)] for name, pid in re.findall(r"\[bringup\] started (\w+) \(pid (\d+)\)", graph.output())}
+    found["chromium"] = [int(d.name) for d in Path("/proc").iterdir() if d.name.isdigit() and _cmdline_has(d, str(profile))]
+    return found
+
+
+def _cmdline_has(proc: Path, text: str) -> bool:
+    try:
+        return text in (proc / "cmdline").read_bytes().decode(errors="replace")
+    except OSError:
+        return False
+
+
+def measure_frames(driver, diagnostics: Diagnostics, window: float, pids: dict[str, list[int]]) -> dict:
     wait_until(lambda: driver.execute_script("return window.gridnavConsole.frames") > 10, 60, "no camera frames drawn")
     now = "performance.timeOrigin + performance.now()"
     # The page's own clock and counters, each read in one script: a WebDriver call can take a second here.
     page_start, received0 = driver.execute_script(f"return [{now}, window.gridnavConsole.framesReceived]")
     start = time.monotonic()
+    cpu0 = {name: cpu_seconds(p) for name, p in pids.items()}
     time.sleep(window)   # the window is the measurement
     end = time.monotonic()
+    cpu = {name: (cpu_seconds(p) - cpu0[name]) / (end - start) for name, p in pids.items()}
     page_end, received1, log = driver.execute_script(
         f"return [{now}, window.gridnavConsole.framesReceived, window.gridnavConsole.frameLog]")
     seconds = (page_end - page_start) / 1000
     drawn = sum(1 for _, _, at in log if page_start <= at <= page_end)
     return {"window": seconds, "drawn": drawn, "received": received1 - received0, "drawn_hz": drawn / seconds,
-            "camera_hz": diagnostics.mean_fps(start, end), "console": diagnostics.console_counts(start, end)}
+            "camera_hz": diagnostics.mean_fps(start, end), "console": diagnostics.console_counts(start, end),
+            "cpu": cpu}
 
 
 def measure_clicks(driver, graph: ConsoleGraph, clicks: int) -> list[dict]:
@@ -185,7 +217,7 @@ def main() -> int:
                     if args.screenshot:
                         screenshot(graph, driver, Path(args.screenshot), claim.domain, tmp)
                         return 0
-                    frames = measure_frames(driver, diagnostics, args.window)
+                    frames = measure_frames(driver, diagnostics, args.window, processes(graph, tmp / "profile"))
                     print(f"frames: {frames}", flush=True)
                     clicks = measure_clicks(driver, graph, args.clicks)
                 finally:
@@ -225,6 +257,9 @@ def write(args, frames: dict, clicks: list[dict]) -> None:
              f"| {CAMERA_HZ:g} Hz |",
              f"| frames shown of the camera's | {100 * share:.0f}% | at least {100 * GOAL_FRAME_SHARE:.0f}%: "
              f"{'met' if share >= GOAL_FRAME_SHARE else 'NOT met'} |", "",
+             f"CPU in those {frames['window']:.0f} s, in cores (1.0: one core busy): "
+             + ", ".join(f"{name} {cores:.2f}" for name, cores in sorted(frames["cpu"].items(), key=lambda kv: -kv[1]))
+             + " (chromium: all the browser's processes).", "",
              "Click times run from the click event in the page (`event.timeStamp` on the wall clock) to the stop "
              "byte read from the tapped line (the tap polls every 2 ms). Frames: distinct frame numbers the page "
              "drew on its canvas; a frame that comes while the last is being decoded replaces any waiting one."]
