@@ -1,6 +1,6 @@
 """The lab console's figures: click to stop byte, and the page's frame rate against the camera's.
 
-    .venv/bin/python bench/console.py [--clicks 20] [--window 60] [--time-scale 2]
+    .venv/bin/python bench/console.py [--clicks 20] [--windows 3] [--window 30] [--time-scale 2]
     .venv/bin/python bench/console.py --screenshot docs/console.png     (the page during a run, a trainer beside)
 
 Needs Debian's Chromium and Selenium (``make test-console`` installs both). The whole sim graph
@@ -8,9 +8,9 @@ runs under ``bringup --console`` with the serial line tapped (test_console/conso
 the same graph as the browser test, the real agent with a small policy trained first), and a
 headless Chromium holds the console's page.
 
-- **Frame rate**: for ``--window`` seconds, the distinct camera frames the page drew, against the
-  camera's own rate (the sim's ``fps`` on /diagnostics over the same seconds). Goal: at least
-  90% of the camera's 15 Hz frames shown.
+- **Frame rate**: ``--windows`` times ``--window`` seconds, the distinct camera frames the page
+  drew, against the camera's own rate (the sim's ``fps`` on /diagnostics over the same seconds),
+  and the CPU each process used. Goal: at least 90% of the camera's 15 Hz frames shown.
 - **Click to stop byte**: ``--clicks`` times, while the robot moves, a click on E-STOP; from the
   click event in the page (its ``timeStamp`` on the wall clock) to the stop byte read on the
   tapped line. Between two clicks: release (two clicks), resume, and wait for the next move.
@@ -194,7 +194,8 @@ def screenshot(graph: ConsoleGraph, driver, path: Path, domain: int, workdir: Pa
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clicks", type=int, default=20)
-    ap.add_argument("--window", type=float, default=60.0, help="seconds of frames counted")
+    ap.add_argument("--windows", type=int, default=3, help="frame-rate windows, one after the other")
+    ap.add_argument("--window", type=float, default=30.0, help="seconds of frames counted in each")
     ap.add_argument("--time-scale", type=float, default=2.0)
     ap.add_argument("--out", default="console.md", help="the fragment's name in docs/bench/")
     ap.add_argument("--screenshot", metavar="PNG", help="only save a screenshot of the page during a run")
@@ -217,7 +218,8 @@ def main() -> int:
                     if args.screenshot:
                         screenshot(graph, driver, Path(args.screenshot), claim.domain, tmp)
                         return 0
-                    frames = measure_frames(driver, diagnostics, args.window, processes(graph, tmp / "profile"))
+                    pids = processes(graph, tmp / "profile")
+                    frames = [measure_frames(driver, diagnostics, args.window, pids) for _ in range(args.windows)]
                     print(f"frames: {frames}", flush=True)
                     clicks = measure_clicks(driver, graph, args.clicks)
                 finally:
@@ -230,13 +232,14 @@ def main() -> int:
     return 0
 
 
-def write(args, frames: dict, clicks: list[dict]) -> None:
+def write(args, frames: list[dict], clicks: list[dict]) -> None:
     times = [c["click_to_stop"] for c in clicks]
     calls = [c["call_to_stop"] for c in clicks]
-    share = frames["drawn_hz"] / frames["camera_hz"] if frames["camera_hz"] else float("nan")
-    console = frames["console"]
-    command = f".venv/bin/python bench/console.py --clicks {args.clicks} --window {args.window:g} " \
-              f"--time-scale {args.time_scale:g}"
+    for f in frames:
+        f["share"] = f["drawn_hz"] / f["camera_hz"] if f["camera_hz"] else float("nan")
+    shares = [f["share"] for f in frames]
+    command = f".venv/bin/python bench/console.py --clicks {args.clicks} --windows {args.windows} " \
+              f"--window {args.window:g} --time-scale {args.time_scale:g}"
     lines = ["# The lab console: click to stop byte, and the page's frame rate", "",
              f"Command: `{command}`  ", fragment.machine("headless Chromium (Debian) through Selenium"), "",
              "The whole sim graph under `bringup --console` (sim in serial mode at a 15 Hz camera, perception, the "
@@ -249,20 +252,23 @@ def write(args, frames: dict, clicks: list[dict]) -> None:
              f"{GOAL_CLICK_MAX_S * 1e3:.0f} ms: {'met' if max(times) <= GOAL_CLICK_MAX_S else 'NOT met'} |",
              f"| the same from Selenium's click call (WebDriver's round trip included): median / max | "
              f"{statistics.median(calls) * 1e3:.0f} / {max(calls) * 1e3:.0f} ms | |",
-             f"| camera frames drawn by the page, {frames['window']:.0f} s | {frames['drawn']} "
-             f"({frames['drawn_hz']:.1f} per s; {frames['received']} received) | |",
-             f"| the console's own counts between two of its reports in those seconds: camera frames heard, sent "
-             f"to the page | {console.get('camera frames', '?')}, {console.get('frames to pages', '?')} | |",
-             f"| the camera's own rate (the sim's fps on /diagnostics, same seconds) | {frames['camera_hz']:.1f} per s "
-             f"| {CAMERA_HZ:g} Hz |",
-             f"| frames shown of the camera's | {100 * share:.0f}% | at least {100 * GOAL_FRAME_SHARE:.0f}%: "
-             f"{'met' if share >= GOAL_FRAME_SHARE else 'NOT met'} |", "",
-             f"CPU in those {frames['window']:.0f} s, in cores (1.0: one core busy): "
-             + ", ".join(f"{name} {cores:.2f}" for name, cores in sorted(frames["cpu"].items(), key=lambda kv: -kv[1]))
-             + " (chromium: all the browser's processes).", "",
-             "Click times run from the click event in the page (`event.timeStamp` on the wall clock) to the stop "
-             "byte read from the tapped line (the tap polls every 2 ms). Frames: distinct frame numbers the page "
-             "drew on its canvas; a frame that comes while the last is being decoded replaces any waiting one."]
+             f"| frames shown of the camera's, {len(frames)} windows of {args.window:g} s: worst / median | "
+             f"{100 * min(shares):.0f}% / {100 * statistics.median(shares):.0f}% | at least "
+             f"{100 * GOAL_FRAME_SHARE:.0f}%: {'met' if min(shares) >= GOAL_FRAME_SHARE else 'NOT met'} |", "",
+             "| window | camera (the sim's fps on /diagnostics) | heard by the console, sent to the page | received by "
+             "the page | drawn | shown | CPU, cores (1.0: one core busy) |", "|---|---|---|---|---|---|---|"]
+    for i, f in enumerate(frames, 1):
+        console = f["console"]
+        cpu = ", ".join(f"{name} {cores:.2f}" for name, cores in sorted(f["cpu"].items(), key=lambda kv: -kv[1]))
+        lines.append(f"| {i} | {f['camera_hz']:.1f} per s | {console.get('camera frames', '?')}, "
+                     f"{console.get('frames to pages', '?')} | {f['received']} | {f['drawn']} ({f['drawn_hz']:.1f} per "
+                     f"s) | {100 * f['share']:.0f}% | {cpu} |")
+    lines += ["", "Click times run from the click event in the page (`event.timeStamp` on the wall clock) to the stop "
+              "byte read from the tapped line (the tap polls every 2 ms). Frames: distinct frame numbers the page "
+              "drew on its canvas; a frame that comes while the last is being decoded replaces any waiting one, and "
+              "the console's camera reader keeps the newest frame only. The console's counts are between two of its "
+              "reports inside the window (a little shorter). CPU: user and system time of each process over the "
+              "window (chromium: all the browser's processes)."]
     fragment.write(args.out, lines)
 
 
