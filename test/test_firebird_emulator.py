@@ -6,7 +6,7 @@ import pytest
 import serial
 
 from gridnav_core import config
-from gridnav_firebird.emulator import CommandDecoder, FirmwareEmulator
+from gridnav_firebird.emulator import CommandDecoder, FirmwareEmulator, LineTap
 from gridnav_firebird.link import SerialLink, SerialLinkError
 from gridnav_firebird.protocol import ByteMap, ProtocolError
 
@@ -75,6 +75,20 @@ def test_pty_is_a_serial_port_that_echoes_and_decodes():
             assert emulator.decoder.unknown == 1
             assert read_until(port, 3) == b"8x5"          # every byte echoed, unknown ones too
             assert emulator.poll() == []
+
+
+def test_a_tapped_line_records_every_command_and_passes_it_on():
+    """LineTap: the bridge's end echoes and records; the robot behind it (another emulator) gets every
+    command in order, those sent before it was connected too."""
+    with FirmwareEmulator(STOCK) as robot, LineTap() as tap:
+        with serial.Serial(tap.device_path, 9600, timeout=0.5) as bridge:
+            bridge.write(b"8")
+            assert tap.wait_for(lambda log: len(log) == 1, 5)
+            tap.connect(robot.device_path)
+            bridge.write(b"45")
+            assert read_until(bridge, 3) == b"845"   # the bridge's echo, from the tap
+            assert [c for _, c in poll_until(robot, 3)] == ["forward", "left", "stop"]
+        assert [c for _, c in tap.snapshot()] == ["forward", "left", "stop"]
 
 
 def test_timestamps_are_the_poll_time_or_the_clock():
