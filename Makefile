@@ -4,7 +4,8 @@
 #   make test-ray  also install Ray (requirements-ray.txt), then run the Ray test (test_ray/)
 #   make test-console  also install Chromium (apt) and Selenium (requirements-console.txt), then
 #                  run the lab console's browser test (test_console/)
-#   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md)
+#   make bench  set up .venv if needed, then run the benchmarks (writes docs/benchmarks.md and
+#               docs/results/perception.md)
 
 PYTHON ?= python3
 VENV   := .venv
@@ -54,9 +55,10 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-bench.txt
 	$(PY) bench/sim_throughput.py
 	$(PY) bench/perception_fps.py
+	$(PY) bench/perception_robustness.py
 	$(PY) bench/loop_latency.py
 	$(PY) bench/loop_latency.py --modes separate --fastdds-profile config/fastdds.xml
-	$(PY) bench/loop_latency.py --modes separate --fastdds-profile builtin
+	$(PY) bench/transport_profiles.py
 	$(PY) bench/learning.py
 	$(PY) bench/paper_preset_time.py
 	# The lab console's figures need the browser of `make test-console`; without it they are left out.

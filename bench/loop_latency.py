@@ -311,6 +311,7 @@ def main() -> int:
                         help="with and without the lab console and a page in Chromium, interleaved "
                              "(docs/bench/loop_latency_console.md)")
     parser.add_argument("--rounds", type=int, default=4, help="with --console: runs of each, taken in turns")
+    parser.add_argument("--raw-json", metavar="FILE", help=argparse.SUPPRESS)   # bench/transport_profiles.py's chunks
     args = parser.parse_args()
     if args.console:
         return console_comparison(args)
@@ -332,6 +333,9 @@ def main() -> int:
                 print(f"{res['size']} {res['mode']}: {res['samples']} samples, median {res['median']:.1f} ms, "
                       f"p95 {res['p95']:.1f} ms, p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
                       + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
+    if args.raw_json:   # one chunk of an interleaved comparison: the samples, no document
+        Path(args.raw_json).write_text(json.dumps(results))
+        return 0
     modes = " ".join(args.modes)
     profile = f" --fastdds-profile {args.fastdds_profile}" if args.fastdds_profile else ""
     builtin = args.fastdds_profile == "builtin"
