@@ -10,8 +10,9 @@ object per episode the agent saw end). The emergency stop is latched here too: w
 the bridge says ``estop`` the agent pauses itself, and after the release it stays
 paused until a person resumes it (``agent/pause`` false), so a release never moves
 the robot by itself; a bridge that was taking moves and is deactivated (``inactive``) or
-loses its port (``disconnected``) pauses it the same way (:mod:`gridnav_agent.bridge_hold`). In train mode, ``agent/set_learning`` switches between
-learning with exploration (true) and greedy testing without learning (false).
+loses its port (``disconnected``) pauses it the same way (:mod:`gridnav_agent.bridge_hold`).
+In train mode, ``agent/set_learning`` switches between learning with exploration (true)
+and greedy testing without learning (false).
 In follow mode (a fleet, docs/fleet.md) the agent explores the same way but does not learn:
 it swaps in the newest weights of the fleet learner (``learner/weights`` in the namespace
 ``learner_namespace``), refuses weights that do not fit its network, and keeps driving on
