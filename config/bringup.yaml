@@ -35,11 +35,15 @@ startup_timeout: 30.0
 shutdown_timeout: 10.0
 # The bridge's heartbeat (nodes with `heartbeat: true`): it writes a byte to a pipe of
 # bringup's every heartbeat_period seconds from its executor. After heartbeat_timeout
-# seconds without one (a frozen or hung bridge; a dead one is seen at once), bringup
-# sends the stop byte to the robot itself, reports the episode aborted, kills the
-# bridge and stops the graph (exit 1). Wall-clock seconds, not time-scaled.
+# seconds without one while the bridge is stopped (SIGSTOP: state T), or
+# heartbeat_hang_timeout seconds while it runs but does not beat (a hang in a callback;
+# a loaded machine alone can keep a healthy process off the CPU for a few tenths of a
+# second), bringup sends the stop byte to the robot itself, reports the episode aborted,
+# kills the bridge and stops the graph (exit 1). A dead bridge is seen at once.
+# Wall-clock seconds, not time-scaled.
 heartbeat_period: 0.05
 heartbeat_timeout: 0.3
+heartbeat_hang_timeout: 1.0
 
 # Started in this order, each with the parameters below (written to a
 # temporary ROS parameter file, passed with --ros-args --params-file).

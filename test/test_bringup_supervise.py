@@ -46,21 +46,26 @@ for _ in range(int(sys.argv[1])):
     time.sleep(float(period))
 if sys.argv[2] == "freeze":
     os.kill(os.getpid(), signal.SIGSTOP)
+elif sys.argv[2] == "hang":
+    time.sleep(60)   # alive and sleeping, no more beats: a hang in a callback looks like this
 """
 
 
-def test_a_heartbeat_that_stops_while_the_process_lives_is_a_stall():
-    """The watch trips on a frozen child (SIGSTOP after a few beats), once, and says how long it waited."""
+@pytest.mark.parametrize("how, reason, at_least", [("freeze", "stopped", 0.3), ("hang", "running but not beating", 1.0)])
+def test_a_heartbeat_that_stops_while_the_process_lives_is_a_stall(how, reason, at_least):
+    """The watch trips on a frozen child (SIGSTOP after a few beats) after the stop timeout, on a child
+    that lives on without beating only after the longer hang timeout; once, saying how long it waited."""
     stalls = []
-    proc = supervise.Process([sys.executable, "-c", BEATER, "5", "freeze"], heartbeat_period=0.02)
-    watch = supervise.HeartbeatWatch(proc, 0.3, stalls.append)
+    proc = supervise.Process([sys.executable, "-c", BEATER, "5", how], heartbeat_period=0.02)
+    watch = supervise.HeartbeatWatch(proc, 0.3, stalls.append, hang_timeout=1.0)
     try:
         deadline = time.monotonic() + 30
         while not stalls:
             assert time.monotonic() < deadline, "no stall seen"
             time.sleep(0.02)
-        assert watch.beats == 5 and stalls[0] >= 0.3 and watch.stalled == stalls[0]
-        assert proc.alive()   # frozen, not dead
+        assert watch.beats == 5 and stalls[0] >= at_least and watch.stalled == stalls[0]
+        assert watch.stalled_reason == reason
+        assert proc.alive()   # frozen or hung, not dead
     finally:
         watch.close()
         proc.kill()

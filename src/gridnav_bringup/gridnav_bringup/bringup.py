@@ -185,11 +185,12 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
                 "shutdown_timeout": float(data.get("shutdown_timeout", 10.0)),
                 "heartbeat_period": float(data.get("heartbeat_period", 0.05)),
                 "heartbeat_timeout": float(data.get("heartbeat_timeout", 0.3)),
+                "heartbeat_hang_timeout": float(data.get("heartbeat_hang_timeout", 1.0)),
                 "domain_id": args.domain_id if args.domain_id is not None else data.get("domain_id")}
-    beat, timeout = settings["heartbeat_period"], settings["heartbeat_timeout"]
-    if not (0 < beat < timeout):
+    beat, timeout, hang = (settings[k] for k in ("heartbeat_period", "heartbeat_timeout", "heartbeat_hang_timeout"))
+    if not (0 < beat < timeout <= hang):
         raise BringupError(f"{path}: heartbeat_period ({beat:g} s) must be positive and shorter than "
-                           f"heartbeat_timeout ({timeout:g} s)")
+                           f"heartbeat_timeout ({timeout:g} s), and that at most heartbeat_hang_timeout ({hang:g} s)")
     chosen = [e for e in entries if e.get("enabled", True) and mode in e.get("modes", (mode,))]
     values = dict.fromkeys(given.fillers)   # a placeholder no given mode fills: None
     for fill, value in given.fills:
@@ -425,8 +426,8 @@ class Bringup:
             self.children.append(child)
             if spec.get("heartbeat"):
                 child.heartbeat = supervise.HeartbeatWatch(
-                    child.process, settings["heartbeat_timeout"],
-                    lambda gap, child=child: self._on_stall(child, gap))
+                    child.process, settings["heartbeat_timeout"], lambda gap, child=child: self._on_stall(child, gap),
+                    hang_timeout=settings["heartbeat_hang_timeout"])
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             program = " ".join([Path(spec["argv"][0]).name, *spec["argv"][1:]]) if "sections" in spec \
                 else Path(spec["argv"][0]).name   # a container: which nodes it holds
@@ -668,7 +669,8 @@ class Bringup:
             return
         self._stall_handled = True
         child, gap, port, error = self._stall
-        text = f"{child.name} stopped answering (no heartbeat for {gap:.2f} s: frozen or hung)"
+        how = "frozen" if child.heartbeat.stalled_reason == "stopped" else "hung or starved"
+        text = f"{child.name} stopped answering (no heartbeat for {gap:.2f} s: {how})"
         if child.name == BRIDGE:
             text += (f"; sent the stop byte to {port} in its place" if error is None
                      else f"; the stop byte could not be sent in its place: {error}")
@@ -832,7 +834,7 @@ class Bringup:
             beat = child.heartbeat
             if beat is not None and beat.beats:
                 self.say(f"{child.name}'s heartbeat: {beat.beats} beats, longest gap {beat.longest_gap:.3f} s "
-                         f"(timeout {beat.timeout:g} s)")
+                         f"(timeouts {beat.timeout:g} s stopped, {beat.hang_timeout:g} s running)")
         statuses = ", ".join(f"{c.name} {c.proc.returncode}" for c in self.children)
         if statuses:
             self.say(f"exit statuses: {statuses}")

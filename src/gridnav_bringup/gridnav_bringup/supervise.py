@@ -302,26 +302,48 @@ class Waker:
 class HeartbeatWatch:
     """Watches a child's heartbeat on a thread of its own; ``on_stall(gap)`` once if it stops.
 
-    Armed by the first beat (a node beats once it spins; before that it cannot act). A stall is
-    ``timeout`` seconds without a beat while the child is alive: a frozen (SIGSTOP) or hung
-    process. End-of-file (the child exited) ends the watch quietly: an exit is seen elsewhere.
-    ``longest_gap`` is the longest wait between two beats so far (how close healthy runs come).
+    Armed by the first beat (a node beats once it spins; before that it cannot act). Two kinds of
+    stall, each with its own deadline:
+
+    - *stopped*: ``timeout`` seconds without a beat and the process is stopped (SIGSTOP, a
+      debugger: state ``T`` in /proc). Nothing it could do would come late; it will do nothing.
+    - *not beating*: ``hang_timeout`` seconds without a beat while it runs or sleeps: a hang in a
+      callback, or a starvation too long to wait out. A loaded machine can keep a healthy process
+      off the CPU for a few tenths of a second; that alone must not kill the bridge.
+
+    End-of-file (the child exited) ends the watch quietly: an exit is seen elsewhere.
+    ``longest_gap`` is the longest wait between two beats so far (how close healthy runs come);
+    ``stalled`` and ``stalled_reason`` say what tripped the watch.
     """
 
     def __init__(self, process: Process, timeout: float, on_stall: Callable[[float], None],
-                 clock: Callable[[], float] = time.monotonic):
+                 hang_timeout: float | None = None, clock: Callable[[], float] = time.monotonic):
         if process.heartbeat_fd is None:
             raise ValueError(f"{process.name} was started without a heartbeat")
-        if not timeout > 0:
-            raise ValueError(f"heartbeat timeout must be positive, got {timeout}")
+        hang_timeout = timeout if hang_timeout is None else hang_timeout
+        if not 0 < timeout <= hang_timeout:
+            raise ValueError(f"heartbeat timeouts must be positive with the hang timeout at least the stop timeout, "
+                             f"got {timeout} and {hang_timeout}")
         self.process, self.timeout, self.on_stall, self.clock = process, float(timeout), on_stall, clock
+        self.hang_timeout = float(hang_timeout)
         self.beats = 0
         self.longest_gap = 0.0
         self.stalled: float | None = None   # the gap that tripped the watch
+        self.stalled_reason = ""
         self._last: float | None = None
         self._waker: Waker | None = Waker()
         self._thread = threading.Thread(target=self._watch, name=f"heartbeat-{process.name}", daemon=True)
         self._thread.start()
+
+    def _next_check(self, now: float) -> float:
+        """Seconds to wait for a beat before looking again."""
+        if self._last is None:
+            return 0.5
+        gap = now - self._last
+        if gap < self.timeout:
+            return self.timeout - gap
+        # Past the stop deadline: look at the process's state often, up to the hang deadline.
+        return max(min(self.timeout / 6, self._last + self.hang_timeout - now), 0.0)
 
     def _watch(self) -> None:
         import select
@@ -329,8 +351,7 @@ class HeartbeatWatch:
         fd, wake = self.process.heartbeat_fd, self._waker.fd
         try:
             while True:
-                wait = 0.5 if self._last is None else max(self._last + self.timeout - self.clock(), 0.0)
-                ready, _, _ = select.select([fd, wake], [], [], wait)
+                ready, _, _ = select.select([fd, wake], [], [], self._next_check(self.clock()))
                 now = self.clock()
                 if wake in ready:
                     return
@@ -342,10 +363,19 @@ class HeartbeatWatch:
                         self.longest_gap = max(self.longest_gap, now - self._last)
                     self._last = now
                     self.beats += len(data)
-                elif self._last is not None and now - self._last >= self.timeout and self.process.alive():
-                    self.stalled = now - self._last
-                    self.on_stall(self.stalled)
-                    return
+                    continue
+                if self._last is None or not self.process.alive():
+                    continue
+                gap = now - self._last
+                if gap >= self.timeout and process_state(self.process.pid) in ("T", "t"):
+                    reason = "stopped"
+                elif gap >= self.hang_timeout:
+                    reason = "running but not beating"
+                else:
+                    continue
+                self.stalled, self.stalled_reason = gap, reason
+                self.on_stall(gap)
+                return
         except OSError:
             return
 
@@ -380,13 +410,18 @@ def descendants(pid: int) -> list[int]:
     return found
 
 
+def process_state(pid: int) -> str | None:
+    """The state letter of ``pid`` in /proc (R running, S sleeping, T stopped, Z zombie...), None if gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
+
+
 def gone(pid: int) -> bool:
     """True once ``pid`` no longer runs (a zombie counts as gone)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return True
-    return state in ("Z", "X")
+    state = process_state(pid)
+    return state is None or state in ("Z", "X")
 
 
 def run_to_end(argv: list[str], *, name: str | None = None, env: Mapping[str, str] | None = None,
