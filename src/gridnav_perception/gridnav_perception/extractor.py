@@ -123,6 +123,7 @@ class GridExtractor:
         _disc(disc, centre, centre, 0.9 * cfg.body_radius_cells * p)
         self._body_disc = disc.astype(bool)
         self._body_disc_px = int(self._body_disc.sum())
+        self._around_body = _outside_disc(self._patch_px, cfg.body_radius_cells * p)
         self._min_marker_px_grid = cfg.marker_min_area_cells * g * g
         self._min_marker_px_patch = cfg.marker_min_area_cells * p * p
         self._base_state = spec.encode(None, (), np.uint8)   # the goal line's bits alone
@@ -281,7 +282,7 @@ class GridExtractor:
         lo, hi = cfg.marker_separation_cells
         if not lo <= math.hypot(dx, dy) <= hi:
             return None, 0.0
-        dark = hsv[:, :, 2] <= cfg.body_max_value_ratio * arena_value
+        dark = hsv[:, :, 2] <= cfg.body_max_value_ratio * floor_level(hsv[:, :, 2], self._around_body, arena_value)
         body = np.count_nonzero(dark & self._body_disc) / self._body_disc_px
         if body < cfg.body_min_fraction:
             return None, 0.0
@@ -312,6 +313,31 @@ class GridExtractor:
 
 
 # ------------------------------------------------------------------- helpers
+FLOOR_LEVEL_PERCENTILE = 90   # the floor's brightness around the robot: lines, blocks and shadows lie below it
+
+
+def floor_level(values: np.ndarray, around: np.ndarray, fallback: float) -> float:
+    """The brightness (HSV value) of the floor around the robot: a high percentile of a pose patch's
+    values outside the body (``around``), what ``body_max_value_ratio`` is a fraction of.
+
+    Local, not the arena's mean: a glare spot or a light gradient lights the body and the floor
+    beside it alike. Pixels beyond the frame (exactly 0) do not count; with none left, ``fallback``.
+    """
+    floor = values[around]
+    floor = floor[floor > 0]
+    if not floor.size:
+        return fallback
+    k = (floor.size - 1) * FLOOR_LEVEL_PERCENTILE // 100
+    return float(np.partition(floor, k)[k])
+
+
+def _outside_disc(size: int, radius_px: float) -> np.ndarray:
+    """Pixels of a size x size patch farther than ``radius_px`` from its centre (the floor around the body)."""
+    centre = (size - 1) / 2.0
+    v, u = np.mgrid[:size, :size]
+    return np.hypot(u - centre, v - centre) > radius_px
+
+
 def _pixels_to_cells(pixels_per_cell: int, x0: float, y0: float) -> np.ndarray:
     """Homography from a canonical image's pixel indices to cell coordinates (pixel centres)."""
     s = 1.0 / pixels_per_cell
