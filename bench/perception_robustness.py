@@ -19,6 +19,16 @@ and the one before the margin search and the pair choice
 says what they changed, and their frame times are measured in the same run on
 the same frames (OpenCV on one thread; rendering is not timed).
 
+A third reads them with colour thresholds from ``calibrate`` (``python -m
+gridnav_perception.calibrate FRAME.png --corners ... --robot R,C --obstacles
+... --write FILE``) run on one frame of another layout of the same condition
+(its own seeds; the first frame drawn with at least ``CALIBRATION_OBSTACLES``
+obstacles, as a user asked to place a few would): every frame of the condition
+is read with the file's thresholds and its own corners. For glare, a fourth
+adds to that frame the first one whose spot lies on the robot (within half a
+cell of it), as docs/perception.md asks of a user whose arena has a bright
+spot: the thresholds from both (``colour_calibration.estimate``).
+
 Writes docs/results/perception.md (or ``--out``; ``-`` for none): the table,
 the command and the machine. Intervals are Wilson 95% score intervals; a goal
 counts as met on the point estimate.
@@ -27,11 +37,14 @@ counts as met on the point estimate.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import io
 import math
 import os
 import platform
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +53,7 @@ import cv2
 import numpy as np
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_perception import calibrate, colour_calibration
 from gridnav_perception.extractor import GridExtractor
 from gridnav_perception.settings import PerceptionConfig
 from gridnav_sim.physical.webcam import CONDITIONS, WebcamScenes
@@ -62,6 +76,7 @@ class Tally:
     position: list = field(default_factory=list)     # cells, frames with a state
     heading: list = field(default_factory=list)      # degrees, frames with a state
     seconds: list = field(default_factory=list)      # extract() time, every frame
+    calibration: "Calibrated | None" = None          # the calibrated variants: where their thresholds came from
 
     def count(self, what: str) -> int:
         return sum(o == what for o in self.outcomes)
@@ -117,22 +132,99 @@ def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec, repeats:
     return outcome
 
 
+# ---------------------------------------------- colour thresholds from calibrate (part 3)
+CALIBRATION_OBSTACLES = 4     # the calibration frame shows at least this many obstacles
+CALIBRATION_SEED = 7919       # calibration frames come from seeds of their own: other layouts than the frames read
+CALIBRATED = "calibrated"
+CALIBRATED_LIT = "calibrated, + spot on robot"   # glare: the thresholds from that frame and one lit on the robot
+COLOUR_KEYS = ("obstacle_hue", "obstacle_min_saturation", "obstacle_min_value", "front_marker_hue",
+               "front_marker_min_saturation", "front_marker_min_value", "rear_marker_hue",
+               "rear_marker_min_saturation", "rear_marker_min_value", "body_max_value_ratio", "body_min_fraction")
+
+
+@dataclass
+class Calibrated:
+    """Thresholds from calibrate for one condition, or why there are none."""
+
+    overrides: dict
+    frames: str                  # which frames they come from
+    refused: str | None = None
+    notes: list = field(default_factory=list)
+
+
+def _glare_on_robot(frame, spec: GridSpec) -> bool:
+    """The frame's glare spot lies within half a cell of the robot (the floor homography of its corners)."""
+    effects = frame.settings["effects"]
+    if not effects.glare_peak:
+        return False
+    cells = np.array([[0, 0], [spec.cols, 0], [spec.cols, spec.rows], [0, spec.rows]], np.float32)
+    to_cells = cv2.getPerspectiveTransform(frame.corners.astype(np.float32), cells)
+    gx, gy = cv2.perspectiveTransform(np.array([[effects.glare_uv]], np.float32), to_cells)[0, 0]
+    return math.hypot(gx - frame.pose[0], gy - frame.pose[1]) <= 0.5
+
+
+def calibrations(spec: GridSpec, name: str, seed: int, workdir: Path) -> dict[str, Calibrated]:
+    """The calibrated variants of a condition: calibrate on one frame of another layout (and, for glare, that
+    frame and one with the spot on the robot)."""
+    scenes = WebcamScenes(spec, name, seed=CALIBRATION_SEED + seed * 1000 + list(CONDITIONS).index(name))
+    drawn = [scenes.draw()]
+    while len(drawn[-1].obstacles) < CALIBRATION_OBSTACLES:
+        drawn.append(scenes.draw())
+    frame = drawn[-1]
+    png, settings = workdir / f"{name.replace(' ', '_')}.png", workdir / f"{name.replace(' ', '_')}.yaml"
+    cv2.imwrite(str(png), frame.bgr)   # png: the frame exactly as the camera model gave it
+    argv = [str(png), "--corners", ",".join(f"{v:.2f}" for v in frame.corners.ravel()),
+            "--robot", f"{frame.agent[0]},{frame.agent[1]}",
+            "--obstacles", " ".join(f"{r},{c}" for r, c in frame.obstacles), "--write", str(settings)]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = calibrate.main(argv)
+    what = (f"frame {len(drawn)} of seed {CALIBRATION_SEED} + {seed * 1000 + list(CONDITIONS).index(name)}: "
+            f"{len(frame.obstacles)} obstacles, robot in {frame.agent}")
+    notes = [line[len("note: "):] for line in out.getvalue().splitlines() if line.startswith("note: ")]
+    if status not in (0, 1):
+        return {CALIBRATED: Calibrated({}, what, refused=err.getvalue().strip().splitlines()[-1])}
+    if status == 1:
+        notes.append("the calibration frame itself was not read as its layout with these thresholds")
+    result = {CALIBRATED: Calibrated({k: v for k, v in calibrate.read_settings(settings).items() if k in COLOUR_KEYS},
+                                     what, notes=notes)}
+    if name == "glare":
+        lit = scenes.draw()
+        while not _glare_on_robot(lit, spec):
+            lit = scenes.draw()
+        views = [(GridExtractor(PerceptionConfig.from_yaml(arena_corners=f.corners.ravel().tolist()), spec), f.bgr,
+                  f.agent, f.obstacles) for f in (frame, lit)]
+        both = f"{what}; and a frame with the spot on the robot ({len(lit.obstacles)} obstacles)"
+        try:
+            estimate = colour_calibration.estimate(views)
+            result[CALIBRATED_LIT] = Calibrated(estimate.parameters(), both, notes=estimate.notes)
+        except colour_calibration.Refused as exc:
+            result[CALIBRATED_LIT] = Calibrated({}, both, refused=str(exc))
+    return result
+
+
 def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict:
     spec = GridSpec.from_config()
     results = {}
+    workdir = Path(tempfile.mkdtemp(prefix="perception_calibrate_"))
     for index, name in enumerate(conditions):
         scenes = WebcamScenes(spec, name, seed=seed * 1000 + list(CONDITIONS).index(name))
-        tallies = {v: Tally() for v in VARIANTS}
+        calibrated = calibrations(spec, name, seed, workdir)
+        variants = dict(VARIANTS, **{k: c.overrides for k, c in calibrated.items() if c.refused is None})
+        tallies = {v: Tally() for v in variants}
+        for k, c in calibrated.items():
+            tallies.setdefault(k, Tally()).calibration = c
         new_wrong = 0     # frames wrong now that were not wrong before
         started = time.perf_counter()
         for _ in range(frames):
             frame = scenes.draw()
             corners = frame.corners.ravel().tolist()
             outcome = {}
-            for variant, overrides in VARIANTS.items():
+            for variant, overrides in variants.items():
                 config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
                                                     arena_corners=corners, **overrides)
-                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec, repeats)
+                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec,
+                                        repeats if variant in VARIANTS else 1)   # only today's and before's are timed
             new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
         results[name] = (tallies, new_wrong)
         t = tallies["now"]
@@ -140,6 +232,11 @@ def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict
               f"wrong {t.count('wrong')}, no state {t.count('none')} (before: exact {tallies['before'].count('exact')}"
               f", wrong {tallies['before'].count('wrong')}, no state {tallies['before'].count('none')}); "
               f"new wrong {new_wrong}", flush=True)
+        for k, c in calibrated.items():
+            t = tallies[k]
+            print(f"{'':20s} {k}: " + (f"refused: {c.refused}" if c.refused else
+                                        f"exact {t.count('exact')}, wrong {t.count('wrong')}, no state "
+                                        f"{t.count('none')}"), flush=True)
     return results
 
 
@@ -206,6 +303,7 @@ def report(results: dict, frames: int, command: str, load: float) -> str:
             f"{100 * b.count('none') / n:.1f} → {100 * t.count('none') / n:.1f} | {new_wrong} | "
             f"{1000 * pct(b.seconds, 50):.2f} → {1000 * pct(t.seconds, 50):.2f} | "
             f"{1000 * pct(b.seconds, 95):.2f} → {1000 * pct(t.seconds, 95):.2f} |")
+    lines += calibration_section(results, frames)
     lines += ["", "## Goals", ""]
     goals = []
     if "robot at the border" in results:
@@ -220,8 +318,79 @@ def report(results: dict, frames: int, command: str, load: float) -> str:
         met = k / frames <= 0.01 and w == 0
         goals.append(f"- **Look-alike colours** (no state at most 1%, no wrong state): no state {rate(k, frames)}%, "
                      f"{w} wrong states: **{'met' if met else 'not met'}**.")
+    goals += calibration_goals(results, frames)
     lines += goals or ["(the goals' conditions were not run)"]
     return "\n".join(lines) + "\n"
+
+
+def calibration_section(results: dict, frames: int) -> list[str]:
+    """The calibrated columns: each condition read with thresholds from calibrate, beside today's defaults."""
+    rows = [(name, variant, tallies["now"], tallies[variant]) for name, (tallies, _) in results.items()
+            for variant in (CALIBRATED, CALIBRATED_LIT) if variant in tallies]
+    if not rows:
+        return []
+    lines = ["", "## Colour thresholds from calibrate", "",
+             f"`calibrated`: every frame of the condition read with the colour thresholds (obstacle green, red and "
+             f"blue marker, body check) that `python -m gridnav_perception.calibrate FRAME.png --corners ... --robot "
+             f"R,C --obstacles ... --write FILE` wrote from one frame of another layout of the same condition (seeds "
+             f"of their own; the first frame drawn with at least {CALIBRATION_OBSTACLES} obstacles); `default`: "
+             f"config/perception.yaml, the table above. `{CALIBRATED_LIT}` (glare): the thresholds from that frame and "
+             f"the first one whose glare spot lies within half a cell of the robot, together "
+             f"(`colour_calibration.estimate`). Same frames, same run; % of frames [95% interval].", "",
+             "| condition | thresholds | exact % default → calibrated | wrong % default → calibrated | "
+             "no state % default → calibrated | obstacle FN % default → calibrated | obstacle FP % default → "
+             "calibrated |", "|---|---|---|---|---|---|---|"]
+    for name, variant, d, c in rows:
+        if c.calibration and c.calibration.refused:
+            lines.append(f"| {name} | {variant} | refused: {c.calibration.refused} | | | | |")
+            continue
+        fd, fc = max(d.found, 1), max(c.found, 1)
+        lines.append(
+            f"| {name} | {variant} | {100 * d.count('exact') / frames:.1f} → {rate(c.count('exact'), frames)} | "
+            f"{100 * d.count('wrong') / frames:.1f} → {rate(c.count('wrong'), frames)} | "
+            f"{100 * d.count('none') / frames:.1f} → {rate(c.count('none'), frames)} | "
+            f"{100 * d.fn_frames / fd:.1f} → {100 * c.fn_frames / fc:.1f} | "
+            f"{100 * d.fp_frames / fd:.1f} → {100 * c.fp_frames / fc:.1f} |")
+    lines += ["", "The thresholds calibrate estimated (hue range, least saturation, least value; body: "
+              "`body_max_value_ratio` / `body_min_fraction`), and the frames they come from:", "",
+              "| condition | thresholds | obstacle green | red marker | blue marker | body | from | notes |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, variant, _, c in rows:
+        info = c.calibration
+        if info is None or info.refused:
+            continue
+        o = info.overrides
+
+        def box(prefix):
+            if f"{prefix}_hue" not in o:
+                return "(kept)"
+            return f"{o[f'{prefix}_hue']}, {o[f'{prefix}_min_saturation']}, {o[f'{prefix}_min_value']}"
+        lines.append(f"| {name} | {variant} | {box('obstacle')} | {box('front_marker')} | {box('rear_marker')} | "
+                     f"{o['body_max_value_ratio']} / {o['body_min_fraction']} | {info.frames} | "
+                     f"{'; '.join(info.notes) or ''} |")
+    return lines
+
+
+def calibration_goals(results: dict, frames: int) -> list[str]:
+    """Part 3's goals on the calibrated thresholds: wrong states at most 1% in every condition, no state at most
+    5% of the glare frames."""
+    goals = []
+    rows = [(name, tallies[CALIBRATED]) for name, (tallies, _) in results.items() if CALIBRATED in tallies]
+    if not rows:
+        return goals
+    over = [f"{name} {100 * t.count('wrong') / frames:.1f}%" for name, t in rows
+            if t.calibration.refused or t.count("wrong") / frames > 0.01]
+    goals.append(f"- **Colour calibration, wrong states** (calibrated on one frame: at most 1% in every condition): "
+                 f"**{'met' if not over else 'not met'}**" + (f"; over 1%: {', '.join(over)}" if over else "") + ".")
+    for name, (tallies, _) in results.items():
+        if name != "glare":
+            continue
+        for variant in (CALIBRATED, CALIBRATED_LIT):
+            if variant in tallies and not tallies[variant].calibration.refused:
+                k = tallies[variant].count("none")
+                goals.append(f"- **Glare, no state** ({variant}: at most 5%): {rate(k, frames)}%: "
+                             f"**{'met' if k / frames <= 0.05 else 'not met'}**.")
+    return goals
 
 
 def main(argv=None) -> int:

@@ -93,3 +93,14 @@
     # Seconds between two /diagnostics reports (frames per second, frames
     # rejected by kind, robot not found); 0 = none.
     diagnostics_period_s: 1.0
+    # --- colour margins (diagnostics) --------------------------------------
+    # A colour pixel this close (HSV units: hue, saturation, value; the body:
+    # value) to one of its class's thresholds counts as near it. Perception
+    # checks the newest frame with a state once per diagnostics report.
+    colour_margin_distance: 10.0
+    # /diagnostics warns (with the colour, the share and the threshold) when
+    # more than this share (0..1) of a class's pixels (obstacle green, the red
+    # and the blue marker, the robot's body) lie near a threshold: the light
+    # has drifted towards it, or the thresholds were never set for this
+    # camera. Calibrate again (docs/perception.md). 1: never warns.
+    colour_margin_share: 0.10

@@ -224,3 +224,32 @@ def test_mixed_kinds_of_bad_images_are_each_reported(probe, domain_id):
                 time.sleep(0.05)
     finally:
         node.stop()
+
+
+def test_a_colour_near_its_threshold_is_a_diagnostics_warning(probe, domain_id):
+    # The renderer's obstacle green has saturation 210: a least saturation of 205 leaves every obstacle
+    # pixel within colour_margin_distance (10) of it. The state is still right: a warning, not a failure.
+    node = NodeProcess("perception", domain_id=domain_id,
+                       params={"obstacle_min_saturation": 205, "diagnostics_period_s": 0.2})
+    try:
+        probe.wait_for_node("perception", timeout=15)
+        rig = Rig(probe, node)
+        rig.probe.subscribe(ifc.DIAGNOSTICS)
+        good = image((6, 2), 0.0, [(4, 4)], "bgr8")
+        rig.send_until_state(good, SPEC.encode((6, 2), [(4, 4)], dtype=np.uint8))
+        deadline = time.monotonic() + 15
+        while True:
+            rig.images.publish(good)   # a frame with a state in every report period
+            statuses = [st for m in rig.probe.messages("/" + ifc.DIAGNOSTICS.name) for st in read_diagnostics(m)
+                        if st.name == "perception" and "near threshold: obstacle green" in dict(st.values)]
+            if statuses and statuses[-1].level == 1:
+                break
+            assert time.monotonic() < deadline, f"no colour warning within 15 s: {statuses[-1:]}"
+            time.sleep(0.05)
+        status = statuses[-1]
+        values = dict(status.values)
+        assert re.search(r"obstacle green: 100% of its pixels within 10 of obstacle_min_saturation", status.message)
+        assert values["near threshold: obstacle green"] == "100% (obstacle_min_saturation)", values
+        assert "red marker" not in status.message and "blue marker" not in status.message, status.message
+    finally:
+        node.stop()

@@ -486,13 +486,14 @@ def _saturation_value(colour, positives, others, other_off, hue) -> tuple[int, i
         s_down = log[:, None] - np.log(np.maximum(s_other, 1))[None, :]
         v_down = log[None, :] - np.log(np.maximum(v_other, 1))[:, None]
     # Room on every side; a threshold of 0 is no threshold (log 1 = 0 makes it the floor)
-    s_room, v_room = np.minimum(s_up, s_down), np.minimum(v_up, v_down)
-    room = np.minimum(s_room, v_room)
+    room = np.minimum(np.minimum(s_up, s_down), np.minimum(v_up, v_down))
     room[0, :] = room[:, 0] = -np.inf
-    # Ties (a threshold no other class needs leaves the smallest room elsewhere) go to the point
-    # with the most room on each axis: such a threshold ends up half way (in factors) to 1.
-    score = room + 1e-3 * (s_room + v_room)
-    s, v = np.unravel_index(int(np.argmax(np.where(np.isfinite(score), score, -np.inf))), room.shape)
+    # A threshold no other class needs (nothing of the hue gets through below it) could go lower at
+    # no cost; it is put as high as leaves its class the same room as the one that is needed: what
+    # the picture did not show (a shadow, a darker box side) is kept out as far as the room allows.
+    best = room.max()
+    ties = np.argwhere(room >= best - 1e-9)
+    s, v = ties[int(np.argmax(ties.sum(axis=1)))]
     if not room[s, v] > 0:
         raise Refused(_overlap(colour, positives, leaks, s_edge, v_edge))
     nearest_s = _nearest(leaks, int(s_other[v]) - 1, v, axis="s")

@@ -32,6 +32,7 @@ from gridnav_core import composition, diagnostics, image, interfaces as ifc
 from gridnav_core.image import ImageError
 from gridnav_core.node import LogThrottle, declare_parameters, publish_diagnostics, require, run, throttled
 
+from .colour_margins import colour_margins, marginal
 from .drawing import debug_view
 from .extractor import GridExtractor
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE, PerceptionConfig
@@ -40,6 +41,10 @@ NODE_DESCRIPTIONS = {
     "log_throttle_s": "seconds between two log lines about rejected images (or about a robot not found)",
     "debug_pixels_per_cell": "pixels per cell of /perception/debug_image (drawn only while it has a reader)",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
+    "colour_margin_distance": "HSV units (hue, saturation, value): a colour pixel this close to one of its "
+                              "class's thresholds counts as near it (the /diagnostics colour check)",
+    "colour_margin_share": "share (0..1) of a colour class's pixels near a threshold above which /diagnostics "
+                           "warns (obstacle green, the red and the blue marker, the robot's body); 1: never",
 }
 
 
@@ -52,6 +57,12 @@ class PerceptionNode(Node):
         require(8 <= p.debug_pixels_per_cell <= 128, NODE_NAME,
                 f"debug_pixels_per_cell must be in 8..128, got {p.debug_pixels_per_cell}")
         self.debug_pixels_per_cell = p.debug_pixels_per_cell
+        require(math.isfinite(p.colour_margin_distance) and 0 <= p.colour_margin_distance <= 100, NODE_NAME,
+                f"colour_margin_distance must be in 0..100 HSV units, got {p.colour_margin_distance}")
+        require(0 <= p.colour_margin_share <= 1, NODE_NAME,
+                f"colour_margin_share must be in 0..1, got {p.colour_margin_share}")
+        self.colour_margin_distance, self.colour_margin_share = p.colour_margin_distance, p.colour_margin_share
+        self._last_read = None   # (frame, detection): the newest frame with a state, for the colour check
         self.throttle = LogThrottle(p.log_throttle_s)   # each kind of bad image on its own clock
         self.rejected_by_kind: dict[str, int] = {}
         # The images OpenCV works on here are tiny: worker threads cost more than they save,
@@ -129,6 +140,7 @@ class PerceptionNode(Node):
         # Published in every case (it is small): readers in other processes, and viewers.
         self.pub_state.publish(ifc.state_message(detection.state, spec.rows, spec.cols, spec.bits_per_cell))
         self.published += 1
+        self._last_read = (bgr, detection)   # checked against the colour thresholds by the report's timer
         self._debug(bgr, detection, frame)
 
     def _debug(self, bgr: np.ndarray, detection, frame) -> None:
@@ -162,7 +174,31 @@ class PerceptionNode(Node):
             level, message = diagnostics.WARN, f"{published} of {frames} frames read"
         else:
             level, message = diagnostics.OK, "reading frames"
+        warnings = self._colour_check(values)
+        if warnings:
+            message = "; ".join(([message] if level != diagnostics.OK else []) + warnings)
+            level = diagnostics.worst(level, diagnostics.WARN)
         return diagnostics.status(self.get_name(), level, message, values)
+
+    def _colour_check(self, values: dict) -> list[str]:
+        """How near its thresholds each colour of the newest frame with a state lies (colour_margins): the
+        shares go into ``values``; the classes past colour_margin_share come back as warnings."""
+        if self._last_read is None:
+            return []
+        frame, detection = self._last_read
+        self._last_read = None     # each frame is checked once; with no new one the next report says nothing
+        d = self.colour_margin_distance
+        try:
+            margins = colour_margins(self.extractor, frame, detection, d)
+        except Exception as exc:   # noqa: BLE001 - a check must not take the report down with it
+            throttled(self, self.throttle, "colour check", f"colour check failed: {type(exc).__name__}: {exc}",
+                      error=True)
+            return []
+        for m in margins:
+            values[f"near threshold: {m.colour}"] = (f"{100 * m.share:.0f}%" + (f" ({m.threshold})" if m.threshold
+                                                                                 else ""))
+        return [f"{m.colour}: {100 * m.share:.0f}% of its pixels within {d:g} of {m.threshold} (calibrate the "
+                f"colours again: docs/perception.md)" for m in marginal(margins, self.colour_margin_share)]
 
 
 def main(args=None) -> int:
