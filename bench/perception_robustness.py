@@ -52,10 +52,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gridnav_core import config as _config
 from gridnav_core.gridworld import GridSpec
 from gridnav_perception import calibrate, colour_calibration
+from gridnav_perception.colour_margins import colour_margins, marginal
 from gridnav_perception.extractor import GridExtractor
-from gridnav_perception.settings import PerceptionConfig
+from gridnav_perception.settings import NODE_NAME, PARAMETERS_FILE, PerceptionConfig
 from gridnav_sim.physical.webcam import CONDITIONS, WebcamScenes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,6 +79,7 @@ class Tally:
     heading: list = field(default_factory=list)      # degrees, frames with a state
     seconds: list = field(default_factory=list)      # extract() time, every frame
     calibration: "Calibrated | None" = None          # the calibrated variants: where their thresholds came from
+    warned: list = field(default_factory=list)       # per frame checked: the colour check (diagnostics) warned
 
     def count(self, what: str) -> int:
         return sum(o == what for o in self.outcomes)
@@ -136,10 +139,14 @@ def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec, repeats:
 CALIBRATION_OBSTACLES = 4     # the calibration frame shows at least this many obstacles
 CALIBRATION_SEED = 7919       # calibration frames come from seeds of their own: other layouts than the frames read
 CALIBRATED = "calibrated"
+CHECKED = ("now", "calibrated")       # the variants whose frames the colour check (perception's diagnostics) looks at
 CALIBRATED_LIT = "calibrated, + spot on robot"   # glare: the thresholds from that frame and one lit on the robot
 COLOUR_KEYS = ("obstacle_hue", "obstacle_min_saturation", "obstacle_min_value", "front_marker_hue",
                "front_marker_min_saturation", "front_marker_min_value", "rear_marker_hue",
                "rear_marker_min_saturation", "rear_marker_min_value", "body_max_value_ratio", "body_min_fraction")
+
+
+NODE_DEFAULTS = _config.ros_parameters(PARAMETERS_FILE, NODE_NAME)
 
 
 @dataclass
@@ -203,6 +210,13 @@ def calibrations(spec: GridSpec, name: str, seed: int, workdir: Path) -> dict[st
     return result
 
 
+def colour_check(tally: Tally, extractor: GridExtractor, frame) -> None:
+    """Would perception's /diagnostics warn of a colour near its threshold on this frame (config/perception.yaml's
+    colour_margin_distance and colour_margin_share)?"""
+    margins = colour_margins(extractor, frame.bgr, extractor.extract(frame.bgr), NODE_DEFAULTS["colour_margin_distance"])
+    tally.warned.append(bool(marginal(margins, NODE_DEFAULTS["colour_margin_share"])))
+
+
 def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict:
     spec = GridSpec.from_config()
     results = {}
@@ -223,8 +237,11 @@ def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict
             for variant, overrides in variants.items():
                 config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
                                                     arena_corners=corners, **overrides)
-                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec,
+                extractor = GridExtractor(config, spec)
+                outcome[variant] = read(tallies[variant], extractor, frame, spec,
                                         repeats if variant in VARIANTS else 1)   # only today's and before's are timed
+                if variant in CHECKED:
+                    colour_check(tallies[variant], extractor, frame)
             new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
         results[name] = (tallies, new_wrong)
         t = tallies["now"]
@@ -337,12 +354,17 @@ def calibration_section(results: dict, frames: int) -> list[str]:
              f"config/perception.yaml, the table above. `{CALIBRATED_LIT}` (glare): the thresholds from that frame and "
              f"the first one whose glare spot lies within half a cell of the robot, together "
              f"(`colour_calibration.estimate`). Same frames, same run; % of frames [95% interval].", "",
+             "*Colour warns*: % of frames on which perception's colour check (its /diagnostics, with "
+             f"colour_margin_distance {NODE_DEFAULTS['colour_margin_distance']:g} and colour_margin_share "
+             f"{NODE_DEFAULTS['colour_margin_share']:g}) warns; *wrong warned*: of the wrong states, how many came with "
+             "that warning (a wrong state no longer silent).", "",
              "| condition | thresholds | exact % default → calibrated | wrong % default → calibrated | "
              "no state % default → calibrated | obstacle FN % default → calibrated | obstacle FP % default → "
-             "calibrated |", "|---|---|---|---|---|---|---|"]
+             "calibrated | colour warns % default → calibrated | wrong warned default, calibrated |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, variant, d, c in rows:
         if c.calibration and c.calibration.refused:
-            lines.append(f"| {name} | {variant} | refused: {c.calibration.refused} | | | | |")
+            lines.append(f"| {name} | {variant} | refused: {c.calibration.refused} | | | | | | |")
             continue
         fd, fc = max(d.found, 1), max(c.found, 1)
         lines.append(
@@ -350,7 +372,8 @@ def calibration_section(results: dict, frames: int) -> list[str]:
             f"{100 * d.count('wrong') / frames:.1f} → {rate(c.count('wrong'), frames)} | "
             f"{100 * d.count('none') / frames:.1f} → {rate(c.count('none'), frames)} | "
             f"{100 * d.fn_frames / fd:.1f} → {100 * c.fn_frames / fc:.1f} | "
-            f"{100 * d.fp_frames / fd:.1f} → {100 * c.fp_frames / fc:.1f} |")
+            f"{100 * d.fp_frames / fd:.1f} → {100 * c.fp_frames / fc:.1f} | "
+            f"{warn_rate(d)} → {warn_rate(c)} | {wrong_warned(d)}, {wrong_warned(c)} |")
     lines += ["", "The thresholds calibrate estimated (hue range, least saturation, least value; body: "
               "`body_max_value_ratio` / `body_min_fraction`), and the frames they come from:", "",
               "| condition | thresholds | obstacle green | red marker | blue marker | body | from | notes |",
@@ -369,6 +392,17 @@ def calibration_section(results: dict, frames: int) -> list[str]:
                      f"{o['body_max_value_ratio']} / {o['body_min_fraction']} | {info.frames} | "
                      f"{'; '.join(info.notes) or ''} |")
     return lines
+
+
+def warn_rate(t: Tally) -> str:
+    return f"{100 * sum(t.warned) / len(t.warned):.1f}" if t.warned else "-"
+
+
+def wrong_warned(t: Tally) -> str:
+    if not t.warned:
+        return "-"
+    wrong = [w for o, w in zip(t.outcomes, t.warned) if o == "wrong"]
+    return f"{sum(wrong)} of {len(wrong)}"
 
 
 def calibration_goals(results: dict, frames: int) -> list[str]:

@@ -146,7 +146,7 @@ def margins_of(frame, **thresholds):
 def test_colours_well_inside_their_thresholds_give_no_warning():
     margins = margins_of(plan_frame())
     assert set(margins) == {"obstacle green", "red marker", "blue marker", "robot body"}
-    assert all(m.pixels > 50 for m in margins.values()), margins
+    assert all(m.pixels > 30 for m in margins.values()), margins
     assert marginal(list(margins.values()), 0.10) == []
 
 

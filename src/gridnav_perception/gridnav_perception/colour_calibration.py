@@ -14,27 +14,35 @@ between its class and every other class:
 
 - a class's *edge* on a threshold is the value that keeps all but
   :data:`CLASS_CUT` of its pixels (the 1st percentile of its saturation...);
-- another class's edge is the value past which at most :data:`OTHER_LEAK` of
-  its pixels would get through, counting only pixels the colour's other
-  thresholds let through (a dark floor line with a noisy hue is kept out by
-  the least value, the bright floor by the least saturation);
-- least saturation and least value are chosen together, where the smallest of
-  the four room factors (each threshold to its class's edge and to the
-  nearest other class's) is largest: the middle of the gap in factors, the
-  geometric mean, because a camera's colour processing and the light scale
-  saturation and value by factors;
-- each end of the hue range lies half way between the class's hue edge and
-  the nearest other class's hue (or :data:`HUE_ROOM` beyond the class's edge
-  when no other class is nearer than twice that).
+- another class's edge is the value past which more than :data:`OTHER_LEAK`
+  of its pixels (at least :data:`MIN_LEAK_PIXELS`) would get through, counting
+  only pixels the colour's other thresholds let through (a dark floor line
+  with a noisy hue is kept out by the least value, the bright floor by the
+  least saturation);
+- least saturation and least value are chosen together, at the point where
+  the smallest of the four rooms (each threshold to its class's edge and to
+  the nearest other class's edge, in HSV units) is largest: half way between
+  the edges. Half way because blur, the lens and the warp to the top-down image
+  mix neighbouring colours: the pixel half way between a box's green and the
+  floor's grey is half of each, the box's outline. A threshold no other class
+  needs (nothing of the colour's hue gets through below it) sits half way
+  between its class's edge and 0;
+- least saturation and value are chosen for the widest hue range the class
+  may get (:data:`HUE_ROOM` beyond its hue edges); then each end of the range
+  lies half way between the class's hue edge and the nearest other class's
+  hue among the pixels that pass them (or :data:`HUE_ROOM` beyond the class's
+  edge when no other class is nearer than twice that).
 
 The body check (:mod:`gridnav_perception.extractor`: at least
 ``body_min_fraction`` of the disc around the markers at most
 ``body_max_value_ratio`` times the floor's brightness beside it) gets its two
-thresholds the same way: the ratio at the geometric mean of the body's edge
-(90% of its pixels, markers aside, are darker) and the floor's (1% of its
-pixels are darker, each relative to the floor around it); the fraction at the
-geometric mean of the robot's dark share at that ratio and the largest dark
-share of a disc on the bare floor.
+thresholds the same way, together: the robot's disc (as the extractor sees it
+around the markers) against discs on the bare floor (at free cells' centres
+and on the lines between two of them, the end line included); the point where
+the smallest room is largest: the robot's dark share above the fraction, the
+fraction above the largest dark share of a bare floor disc, and the ratio's
+room to the least ratio at which the robot passes and to the largest at which
+every bare floor disc fails.
 
 Where no threshold lies between two classes (the saturation of the palest
 obstacle below the floor's, the body as bright as the floor) the estimate is
@@ -479,21 +487,19 @@ def _saturation_value(colour, positives, others, other_off, hue) -> tuple[int, i
     let_in = worst > 1.0
     s_other = let_in.sum(axis=0)                     # per v: lowest s keeping the others out
     v_other = let_in.sum(axis=1)                     # per s: lowest v keeping the others out
-    log = np.log(np.maximum(levels, 1).astype(np.float64))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_up = np.where(s_edge[None, :] >= 1, np.log(np.maximum(s_edge, 1))[None, :] - log[:, None], -np.inf)
-        v_up = np.where(v_edge[:, None] >= 1, np.log(np.maximum(v_edge, 1))[:, None] - log[None, :], -np.inf)
-        s_down = log[:, None] - np.log(np.maximum(s_other, 1))[None, :]
-        v_down = log[None, :] - np.log(np.maximum(v_other, 1))[:, None]
-    # Room on every side; a threshold of 0 is no threshold (log 1 = 0 makes it the floor)
-    room = np.minimum(np.minimum(s_up, s_down), np.minimum(v_up, v_down))
-    room[0, :] = room[:, 0] = -np.inf
-    # A threshold no other class needs (nothing of the hue gets through below it) could go lower at
-    # no cost; it is put as high as leaves its class the same room as the one that is needed: what
-    # the picture did not show (a shadow, a darker box side) is kept out as far as the room allows.
-    best = room.max()
-    ties = np.argwhere(room >= best - 1e-9)
-    s, v = ties[int(np.argmax(ties.sum(axis=1)))]
+    # Room in HSV units on each side of each threshold, at every (s, v); none of another class's
+    # edge: room down to 0 (a threshold nothing else needs is put half way to 0).
+    with np.errstate(invalid="ignore"):
+        s_up = np.where(s_edge[None, :] >= 0, s_edge[None, :] - levels[:, None], -np.inf)
+        v_up = np.where(v_edge[:, None] >= 0, v_edge[:, None] - levels[None, :], -np.inf)
+    s_down = levels[:, None] - np.maximum(s_other - 1, 0)[None, :]
+    v_down = levels[None, :] - np.maximum(v_other - 1, 0)[:, None]
+    s_room, v_room = np.minimum(s_up, s_down), np.minimum(v_up, v_down)
+    room = np.minimum(s_room, v_room)
+    # The point with the most room on its tightest side; of those, the one with the most on each axis
+    # (a threshold no other class needs then sits half way between its class's edge and 0).
+    score = np.where(np.isfinite(room), room + 1e-3 * (s_room + v_room), -np.inf)
+    s, v = np.unravel_index(int(np.argmax(score)), room.shape)
     if not room[s, v] > 0:
         raise Refused(_overlap(colour, positives, leaks, s_edge, v_edge))
     nearest_s = _nearest(leaks, int(s_other[v]) - 1, v, axis="s")
@@ -565,7 +571,7 @@ def _hue_bounds(colour, pos_off, others, other_off, s, v, own_lo, own_hi):
 
 # ------------------------------------------------------------------ the body
 RATIOS = np.round(np.arange(0.05, 1.0001, 0.005), 3)        # body_max_value_ratio candidates (0, 1]
-FRACTIONS = np.round(np.geomspace(0.01, 1.0, 233), 4)       # body_min_fraction candidates (0, 1]
+FRACTIONS = np.round(np.arange(0.01, 1.0001, 0.005), 3)      # body_min_fraction candidates (0, 1]
 
 
 def _body_thresholds(samples: _Samples) -> BodyEstimate:
@@ -574,21 +580,20 @@ def _body_thresholds(samples: _Samples) -> BodyEstimate:
     fraction over the bare floor's, and how much brighter the body or darker the floor may get)."""
     robot = np.array([[np.mean(d <= r) for r in RATIOS] for d in samples.robot_discs]).min(axis=0)  # B(r)
     floor = np.array([[np.mean(d <= r) for r in RATIOS] for d in samples.floor_discs]).max(axis=0)  # F(r)
-    one_pixel = 1.0 / max(len(samples.robot_discs[0]), 1)
-    log_r, log_f = np.log(RATIOS), np.log(FRACTIONS)
-    body_room = np.log(np.maximum(robot, 1e-9))[:, None] - log_f[None, :]                 # [r, f]
-    floor_room = log_f[None, :] - np.log(np.maximum(floor, one_pixel))[:, None]
+    body_room = robot[:, None] - FRACTIONS[None, :]                 # [r, f]: the robot's dark share above f
+    floor_room = FRACTIONS[None, :] - floor[:, None]                # f above a bare floor disc's dark share
     dark_enough = robot[:, None] >= FRACTIONS[None, :]            # the robot passes at (r, f)
     floor_out = floor[:, None] < FRACTIONS[None, :]               # a bare floor disc fails at (r, f)
     # per f: the least ratio at which the robot still passes, the largest at which the floor still fails
     r_lo = np.where(dark_enough.any(axis=0), RATIOS[np.argmax(dark_enough, axis=0)], np.inf)
     r_hi = np.where(floor_out.any(axis=0), RATIOS[len(RATIOS) - 1 - np.argmax(floor_out[::-1], axis=0)], -np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = log_r[:, None] - np.log(r_lo)[None, :]
-        down = np.log(r_hi)[None, :] - log_r[:, None]
-    room = np.minimum(np.minimum(body_room, floor_room), np.minimum(up, down))
-    room = np.where(dark_enough & floor_out, room, -np.inf)
-    i, j = np.unravel_index(int(np.argmax(room)), room.shape)
+    up = RATIOS[:, None] - r_lo[None, :]        # how much brighter the body may get
+    down = r_hi[None, :] - RATIOS[:, None]      # how much darker the floor may get
+    fraction_room, ratio_room = np.minimum(body_room, floor_room), np.minimum(up, down)
+    room = np.where(dark_enough & floor_out, np.minimum(fraction_room, ratio_room), -np.inf)
+    # of the points with the most room on their tightest side, the one with the most on each
+    score = np.where(np.isfinite(room), room + 1e-3 * (fraction_room + ratio_room), -np.inf)
+    i, j = np.unravel_index(int(np.argmax(score)), room.shape)
     if not room[i, j] > 0:
         best = int(np.argmax(robot - floor))
         raise Refused(f"the robot's body and the floor overlap: at no brightness ratio is the robot's disc darker than "

@@ -15,6 +15,10 @@ thresholds widened by ``distance``, so that pixels just cut off count too:
   obstacles and in the cells the widened thresholds would read as obstacles;
 - the red (front) and the blue (rear) marker: the blob of the widened colour in
   the pose patch nearest to where each marker is (the pose and its heading);
+
+each without its outline (a pixel at the canonical image's scale, two at the
+pose patch's): the outline blends the colour with what surrounds it, so some
+of it lies near every threshold whatever the light;
 - the robot's body: the pixels of the body disc (markers aside) that the
   widened ratio calls dark (within ``distance`` in value of
   ``body_max_value_ratio`` times the floor's brightness beside the robot).
@@ -36,6 +40,7 @@ from .settings import HUE_MAX
 
 HUE_MODULUS = HUE_MAX + 1
 _NEAR_MARKER_CELLS = 0.25   # the marker's blob is the one within this distance of where the pose puts it
+MARKER_RIM_PX = 2           # the pose patch's pixels of a marker's outline left out (about 0.04 cell)
 
 
 @dataclass(frozen=True)
@@ -130,7 +135,7 @@ def _obstacle_margin(extractor: GridExtractor, hsv: np.ndarray, detection: Detec
         for r, c in detection.obstacles:
             cells[r, c] = True
     region = np.repeat(np.repeat(cells, g, axis=0), g, axis=1)
-    return _share(depth, index, names, widened & region, "obstacle green", distance)
+    return _share(depth, index, names, _inner(widened, 1) & region, "obstacle green", distance)
 
 
 def _pose_patch(extractor: GridExtractor, frame: np.ndarray, detection: Detection):
@@ -156,7 +161,13 @@ def _marker_margin(cfg, patch: np.ndarray, colour: str, prefix: str, at, reach: 
         if math.hypot(centroids[i, 0] - at[0], centroids[i, 1] - at[1]) <= reach and stats[i, cv2.CC_STAT_AREA] > best_area:
             best, best_area = i, stats[i, cv2.CC_STAT_AREA]
     blob = labels == best if best else np.zeros(labels.shape, bool)
-    return _share(depth, index, names, blob, colour, distance), blob
+    return _share(depth, index, names, _inner(blob, MARKER_RIM_PX), colour, distance), blob
+
+
+def _inner(mask: np.ndarray, pixels: int) -> np.ndarray:
+    """A mask without its outer ``pixels``: the outline blends a colour with its surroundings, so it lies
+    near every threshold whatever the light; the check looks inside it."""
+    return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=pixels).astype(bool)
 
 
 def _body_margin(extractor: GridExtractor, patch: np.ndarray, markers: np.ndarray, distance: float) -> Margin:
