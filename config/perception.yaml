@@ -3,8 +3,9 @@
 # Defaults fit the renderer's frames (gridnav_sim.render, config/gridnav.yaml
 # "render"): 640x512 pixels, the arena filling the frame. For a real camera,
 # set image_width/height and arena_corners from one picture of the arena and
-# check the thresholds with `python -m gridnav_perception.calibrate`
-# (docs/perception.md). The grid's size (8x10) is not repeated here: it comes
+# check the thresholds with `python -m gridnav_perception.calibrate`, which
+# also estimates the colour thresholds from a picture of a known layout
+# (--robot, --obstacles, --write; docs/perception.md). The grid's size (8x10) is not repeated here: it comes
 # from config/gridnav.yaml.
 #
 # Hues are OpenCV's: 0..179, i.e. degrees / 2 (red 0, green 60, blue 120).
@@ -64,7 +65,9 @@
     # to check the body is there and to ignore the floor it hides.
     body_radius_cells: 0.38
     # A pixel is body-dark when its value is at most this fraction of the
-    # arena's mean value (relative, so it follows lighting changes).
+    # floor's brightness beside the robot (the 90th percentile of the pose
+    # patch outside the body: relative and local, so it follows the light, a
+    # gradient or a glare spot on the robot and the floor around it).
     body_max_value_ratio: 0.65
     # Fraction (0..1) of the body disc (markers included in the disc, so at
     # most about 0.7) that must be dark for the robot to count as found.

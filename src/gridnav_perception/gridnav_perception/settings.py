@@ -42,7 +42,8 @@ DESCRIPTIONS = {
     "marker_separation_cells": "range [min, max] of the distance between the two markers' centres, "
                                "in cells; outside it the robot counts as not found",
     "body_radius_cells": "radius of the robot's dark body, in cells (body check and obstacle occlusion)",
-    "body_max_value_ratio": "a body pixel's HSV value is at most this fraction of the arena's mean value",
+    "body_max_value_ratio": "a body pixel's HSV value is at most this fraction of the floor's brightness beside the "
+                            "robot (the 90th percentile of the pose patch outside the body)",
     "body_min_fraction": "fraction (0..1) of the body disc that must be dark for the robot to count as found",
     "robot_search_margin_cells": "cells beyond the arena's four corners searched for the robot's markers (a robot at "
                                  "the border overhangs it, and its raised plate leans outwards in the picture); "
