@@ -170,3 +170,27 @@ def test_without_the_robot_only_obstacle_green_is_checked():
     extractor = GridExtractor(PerceptionConfig.from_yaml(obstacle_min_saturation=205), SPEC)
     margins = colour_margins(extractor, frame, extractor.extract(frame), 10)
     assert [m.colour for m in margins] == ["obstacle green"] and margins[0].share > 0.5
+
+
+def test_a_few_pictures_of_the_layout_give_thresholds_that_fit_them_all(tmp_path, capsys):
+    clear = plan_frame()
+    hsv = cv2.cvtColor(clear, cv2.COLOR_BGR2HSV)
+    hsv[:, :, 1] = (hsv[:, :, 1] * 0.45).astype(np.uint8)      # the same layout, the camera's colours paler
+    pale = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+    alone = estimate(clear).parameters()
+    both = colour_calibration.estimate([(GridExtractor(PerceptionConfig.from_yaml(), SPEC), f, (5, 2), OBSTACLES)
+                                        for f in (clear, pale)]).parameters()
+    assert both["obstacle_min_saturation"] < alone["obstacle_min_saturation"]
+    truth = SPEC.encode((5, 2), OBSTACLES, np.uint8)
+    assert GridExtractor(PerceptionConfig.from_yaml(**alone), SPEC).extract(pale) is None or not np.array_equal(
+        GridExtractor(PerceptionConfig.from_yaml(**alone), SPEC).extract(pale).state, truth)
+    for frame in (clear, pale):
+        assert np.array_equal(GridExtractor(PerceptionConfig.from_yaml(**both), SPEC).extract(frame).state, truth)
+    # the command takes them as several pictures of one layout
+    paths = [tmp_path / "clear.png", tmp_path / "pale.png"]
+    for path, frame in zip(paths, (clear, pale)):
+        cv2.imwrite(str(path), frame)
+    assert calibrate.main([*map(str, paths), "--robot", "5,2", "--obstacles", "2,2 3,5 5,8 1,7"]) == 0
+    text = capsys.readouterr().out
+    assert "from 2 picture(s)" in text and text.count("as the layout says") == 2, text
+    assert f"obstacle_min_saturation: {both['obstacle_min_saturation']}" in text
