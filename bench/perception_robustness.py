@@ -141,8 +141,8 @@ CALIBRATION_SEED = 7919       # calibration frames come from seeds of their own:
 CALIBRATED = "calibrated"
 CHECKED = ("now", "calibrated")       # the variants whose frames the colour check (perception's diagnostics) looks at
 CALIBRATED_LIT = "calibrated, + spot on robot"   # glare: the thresholds from that frame and one lit on the robot
-COLOUR_KEYS = ("obstacle_hue", "obstacle_min_saturation", "obstacle_min_value", "front_marker_hue",
-               "front_marker_min_saturation", "front_marker_min_value", "rear_marker_hue",
+COLOUR_KEYS = ("obstacle_hue", "obstacle_min_saturation", "obstacle_min_value", "obstacle_min_fraction",
+               "front_marker_hue", "front_marker_min_saturation", "front_marker_min_value", "rear_marker_hue",
                "rear_marker_min_saturation", "rear_marker_min_value", "body_max_value_ratio", "body_min_fraction")
 
 
@@ -374,8 +374,9 @@ def calibration_section(results: dict, frames: int) -> list[str]:
             f"{100 * d.fn_frames / fd:.1f} → {100 * c.fn_frames / fc:.1f} | "
             f"{100 * d.fp_frames / fd:.1f} → {100 * c.fp_frames / fc:.1f} | "
             f"{warn_rate(d)} → {warn_rate(c)} | {wrong_warned(d)}, {wrong_warned(c)} |")
-    lines += ["", "The thresholds calibrate estimated (hue range, least saturation, least value; body: "
-              "`body_max_value_ratio` / `body_min_fraction`), and the frames they come from:", "",
+    lines += ["", "The thresholds calibrate estimated (hue range, least saturation, least value; obstacles: "
+              "`obstacle_min_fraction` too; body: `body_max_value_ratio` / `body_min_fraction`), and the frames "
+              "they come from:", "",
               "| condition | thresholds | obstacle green | red marker | blue marker | body | from | notes |",
               "|---|---|---|---|---|---|---|---|"]
     for name, variant, _, c in rows:
@@ -387,7 +388,8 @@ def calibration_section(results: dict, frames: int) -> list[str]:
         def box(prefix):
             if f"{prefix}_hue" not in o:
                 return "(kept)"
-            return f"{o[f'{prefix}_hue']}, {o[f'{prefix}_min_saturation']}, {o[f'{prefix}_min_value']}"
+            text = f"{o[f'{prefix}_hue']}, {o[f'{prefix}_min_saturation']}, {o[f'{prefix}_min_value']}"
+            return text + (f"; cell {o['obstacle_min_fraction']}" if prefix == "obstacle" else "")
         lines.append(f"| {name} | {variant} | {box('obstacle')} | {box('front_marker')} | {box('rear_marker')} | "
                      f"{o['body_max_value_ratio']} / {o['body_min_fraction']} | {info.frames} | "
                      f"{'; '.join(info.notes) or ''} |")

@@ -100,6 +100,10 @@ def test_each_threshold_lies_between_its_class_and_the_others():
     values = calibration.parameters()
     # the plan's green (saturation 210) and the grey floor (0): the least saturation well between
     assert 10 < values["obstacle_min_saturation"] < 200
+    # an obstacle cell is about 0.56 green (a box 0.75 cell wide), a free one 0: the cell share half way
+    share = calibration.cell_share
+    assert share.name == "obstacle_min_fraction" and min(share.room) > 0.2, share
+    assert values["obstacle_min_fraction"] == pytest.approx((share.own_edge + share.other_edge) / 2, abs=1e-3)
     detection = GridExtractor(PerceptionConfig.from_yaml(**values), SPEC).extract(plan_frame())
     assert np.array_equal(detection.state, SPEC.encode((5, 2), OBSTACLES, np.uint8))
 

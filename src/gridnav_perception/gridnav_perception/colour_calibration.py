@@ -33,6 +33,11 @@ between its class and every other class:
   hue among the pixels that pass them (or :data:`HUE_ROOM` beyond the class's
   edge when no other class is nearer than twice that).
 
+With the new colours, ``obstacle_min_fraction`` is put half way between the
+least green share of an obstacle cell and the largest of a free cell (one
+beside a box included: a tall box seen at an angle spills into it), as the
+share table of ``calibrate`` always asked of a user.
+
 The body check (:mod:`gridnav_perception.extractor`: at least
 ``body_min_fraction`` of the disc around the markers at most
 ``body_max_value_ratio`` times the floor's brightness beside it) gets its two
@@ -56,7 +61,7 @@ by the pair and body checks.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable, Sequence
 
 import cv2
@@ -150,12 +155,15 @@ class Calibration:
     colours: list[ColourEstimate]
     body: BodyEstimate
     notes: list[str] = field(default_factory=list)
+    cell_share: Threshold | None = None     # obstacle_min_fraction (None: no obstacle in the pictures)
 
     def parameters(self) -> dict:
         out = {}
         for c in self.colours:
             out.update(c.parameters())
         out.update(self.body.parameters())
+        if self.cell_share is not None:
+            out["obstacle_min_fraction"] = self.cell_share.value
         return out
 
     def report(self) -> str:
@@ -164,6 +172,8 @@ class Calibration:
             lines.append(f"{c.colour} ({c.pixels} pixels): hue [{c.hue[0]}, {c.hue[1]}], saturation >= "
                          f"{c.min_saturation}, value >= {c.min_value}")
             lines += [f"    {t.describe(c.colour)}" for t in c.thresholds]
+            if c.colour == "obstacle green" and self.cell_share is not None:
+                lines.append(f"    {self.cell_share.describe('obstacle cell')}")
         b = self.body
         lines.append(f"robot body: at least {b.min_fraction:.3f} of the disc at most {b.max_value_ratio:.3f} of "
                      f"the floor's brightness beside it")
@@ -225,7 +235,38 @@ def estimate(views: Sequence[View]) -> Calibration:
         colours.append(_colour_box(colour, prefix, positives, {k: v for k, v in others.items() if len(v)}))
     body = _body_thresholds(samples)
     notes = [note for objects in samples.objects.values() for note in objects]
-    return Calibration(colours, body, notes)
+    calibration = Calibration(colours, body, notes)
+    if any_obstacles:
+        calibration.cell_share = _cell_share_threshold(views, calibration.parameters())
+    return calibration
+
+
+def _cell_share_threshold(views: Sequence[View], values: dict) -> Threshold:
+    """``obstacle_min_fraction`` half way between the least green share of an obstacle cell and the largest of a
+    free cell (beside an obstacle too: a tall box seen at an angle spills into it), with the new colours."""
+    occupied, free = (1.0, None), (0.0, None)
+    for extractor, frame, robot, obstacles in views:
+        reading = GridExtractor(replace(extractor.config, **{k: _as_setting(v) for k, v in values.items()}),
+                                extractor.spec)
+        detection = reading.extract(frame)
+        shares = reading.cell_fractions(frame, detection.pose if detection else None)
+        cells = {(int(r), int(c)) for r, c in obstacles}
+        for r in range(shares.shape[0]):
+            for c in range(shares.shape[1]):
+                if (r, c) in cells and shares[r, c] < occupied[0]:
+                    occupied = (float(shares[r, c]), (r, c))
+                elif (r, c) not in cells and shares[r, c] > free[0]:
+                    free = (float(shares[r, c]), (r, c))
+    if not free[0] < occupied[0]:
+        raise Refused(f"free cell {free[1]} is {100 * free[0]:.0f}% obstacle green, as much as obstacle cell "
+                      f"{occupied[1]} ({100 * occupied[0]:.0f}%): no obstacle_min_fraction tells them apart (a tall "
+                      f"box seen at a steep angle covers the cell behind it: lower the camera's tilt)")
+    value = round((occupied[0] + free[0]) / 2, 3)
+    return Threshold("obstacle_min_fraction", value, occupied[0], free[0], f"free cell {free[1]}", "{:.2f}")
+
+
+def _as_setting(value):
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _check_layout(spec: GridSpec, robot: Cell, obstacles: list[Cell]) -> None:
