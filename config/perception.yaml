@@ -5,8 +5,8 @@
 # set image_width/height and arena_corners from one picture of the arena and
 # check the thresholds with `python -m gridnav_perception.calibrate`, which
 # also estimates the colour thresholds from a picture of a known layout
-# (--robot, --obstacles, --write; docs/perception.md). The grid's size (8x10) is not repeated here: it comes
-# from config/gridnav.yaml.
+# (--robot, --obstacles, --write; docs/perception.md). The grid's size (8x10)
+# is not repeated here: it comes from config/gridnav.yaml.
 #
 # Hues are OpenCV's: 0..179, i.e. degrees / 2 (red 0, green 60, blue 120).
 # Saturation and value are 0..255.
