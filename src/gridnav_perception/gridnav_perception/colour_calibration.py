@@ -498,7 +498,7 @@ def _colour_box(colour: str, prefix: str, positives: np.ndarray, others: dict[st
     # between the classes that pass them (never wider, so what the first step kept out stays out).
     s, v, sv_thresholds = _saturation_value(colour, positives, others, other_off,
                                             (own_lo - HUE_ROOM, own_hi + HUE_ROOM))
-    hue, hue_thresholds = _hue_bounds(colour, pos_off, others, other_off, s, v, own_lo, own_hi)
+    hue, hue_thresholds = _hue_bounds(colour, others, other_off, s, v, own_lo, own_hi)
     lo, hi = (centre + hue[0]) % HUE_MODULUS, (centre + hue[1]) % HUE_MODULUS
     hue_thresholds = tuple(
         Threshold(t.name, (centre + t.value) % HUE_MODULUS, (centre + t.own_edge) % HUE_MODULUS,
@@ -542,9 +542,9 @@ def _saturation_value(colour, positives, others, other_off, hue) -> tuple[int, i
     score = np.where(np.isfinite(room), room + 1e-3 * (s_room + v_room), -np.inf)
     s, v = np.unravel_index(int(np.argmax(score)), room.shape)
     if not room[s, v] > 0:
-        raise Refused(_overlap(colour, positives, leaks, s_edge, v_edge))
-    nearest_s = _nearest(leaks, int(s_other[v]) - 1, v, axis="s")
-    nearest_v = _nearest(leaks, s, int(v_other[s]) - 1, axis="v")
+        raise Refused(_overlap(colour, positives, leaks))
+    nearest_s = _nearest(leaks, int(s_other[v]) - 1, v)
+    nearest_v = _nearest(leaks, s, int(v_other[s]) - 1)
     thresholds = (
         Threshold(f"{COLOURS[colour]}_min_saturation", int(s), int(s_edge[v]),
                   None if s_other[v] == 0 else int(s_other[v]) - 1, nearest_s),
@@ -566,14 +566,14 @@ def _at_least(s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return hist[::-1, ::-1].cumsum(axis=0).cumsum(axis=1)[::-1, ::-1]
 
 
-def _nearest(leaks: dict, s: int, v: int, axis: str) -> str | None:
+def _nearest(leaks: dict, s: int, v: int) -> str | None:
     """The class that lets the most through at (s, v): the one whose edge that is."""
     if s < 0 or v < 0 or not leaks:
         return None
     return max(leaks, key=lambda k: leaks[k][max(s, 0), max(v, 0)])
 
 
-def _overlap(colour, positives, leaks, s_edge, v_edge) -> str:
+def _overlap(colour, positives, leaks) -> str:
     s_own = int(np.percentile(positives[:, 1], 100 * CLASS_CUT))
     v_own = int(np.percentile(positives[:, 2], 100 * CLASS_CUT))
     worst = max(leaks, key=lambda k: leaks[k][max(s_own, 1), max(v_own, 1)])
@@ -583,7 +583,7 @@ def _overlap(colour, positives, leaks, s_edge, v_edge) -> str:
             f"saturated and as bright)")
 
 
-def _hue_bounds(colour, pos_off, others, other_off, s, v, own_lo, own_hi):
+def _hue_bounds(colour, others, other_off, s, v, own_lo, own_hi):
     """Each end of the hue range half way between the class's hue edge and the nearest other class's
     (of the pixels that pass least saturation ``s`` and value ``v``), at most HUE_ROOM beyond the class."""
     name = f"{COLOURS[colour]}_hue"
