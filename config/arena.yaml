@@ -36,12 +36,11 @@ robot:
   footprint_radius_m: 0.08
 
 arena:
-  # Width of one cell of the 8x10 grid on the floor. The paper gives none;
-  # 25 cm fits the robot (16 cm) with room to pass between obstacle blocks.
-  # With the robot above, the ideal drive_time_per_cell is 0.25 / 0.2003 =
-  # 1.248 s and turn_time_per_45deg is (pi/4) / (2 * 0.2003 / 0.1495) =
-  # 0.293 s: config/firebird.yaml's defaults (test_sim_robot checks it).
-  cell_size_m: 0.25
+  # The width of one cell (0.25 m) is config/gridnav.yaml's arena.cell_size_m,
+  # shared with perception and the live view; it is not repeated here. With
+  # the robot above, the ideal drive_time_per_cell is 0.25 / 0.2003 = 1.248 s
+  # and turn_time_per_45deg is (pi/4) / (2 * 0.2003 / 0.1495) = 0.293 s:
+  # config/firebird.yaml's defaults (test_sim_robot checks it).
   # Side of an obstacle block, centred in its cell. 21 cm = 0.84 cells, the
   # green square the renderer draws (render.py insets blocks 0.08 cells).
   obstacle_side_m: 0.21

@@ -35,14 +35,13 @@
     # Seconds between two log lines about a source that still cannot be
     # opened for the same reason (the first failure is logged at once).
     log_repeat_s: 30.0
-    # Camera matrix K, row-major: fx, 0, cx, 0, fy, cy, 0, 0, 1 (pixels, at
-    # the published size). All zeros: uncalibrated, and /camera/camera_info
-    # carries zeros (REP 104). gridnav itself needs no intrinsics: the arena
-    # corners calibrate perception.
-    camera_matrix: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    # Distortion coefficients: 5 (plumb_bob: k1, k2, t1, t2, k3) or 8
-    # (rational_polynomial); only passed on in the camera info.
-    distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
+    # The camera_info YAML file (camera_info_manager's format: K and D) that
+    # `python -m gridnav_perception.calibrate_lens` wrote for this camera at
+    # the published size; published on /camera/camera_info with every frame.
+    # The same file is perception's camera_info_file: one file, one source of
+    # K and D. A path or file:///path. "": uncalibrated, and
+    # /camera/camera_info carries zeros (REP 104).
+    camera_info_file: ""
     # Seconds between two /diagnostics reports (source, connected, fps,
     # reconnects); 0 = none.
     diagnostics_period_s: 1.0

@@ -16,6 +16,12 @@ arena:
   # of the bit in this list. Every cell of row 0, the end line (section III.A,
   # "Goal"), carries the goal bit.
   bits: [agent, goal, obstacle]
+  # Not in the paper: the width of one cell on the floor, metres. The paper
+  # gives none; 25 cm fits the Fire Bird V (16 cm across) with room to pass
+  # between obstacle blocks. The one cell size every package shares: the
+  # physical arena model (config/arena.yaml), perception's camera geometry
+  # (the marker's height and the camera's pose are metres) and the live view.
+  cell_size_m: 0.25
 
 actions:
   # Section III.D: eight headings, straight and diagonal. Absolute headings,

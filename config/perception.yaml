@@ -82,6 +82,24 @@
     # blue object in view (a shoe) does not hide the robot. 1: only the
     # largest of each colour is tried.
     marker_candidates: 4
+    # --- camera geometry ---------------------------------------------------
+    # The camera_info YAML file (camera_info_manager's format: K and D) of the
+    # camera whose picture the arena_corners were clicked on, written by
+    # `python -m gridnav_perception.calibrate_lens` from checkerboard
+    # pictures; the camera node publishes the same file on
+    # /camera/camera_info. With it, the camera's pose is solved from the four
+    # corners, the grid follows the lens, and the robot's pose is read on its
+    # marker plate's plane (marker_height_m) and put on the floor under it.
+    # A path, or file:///path. "": uncalibrated, the four corners' homography
+    # alone (lens distortion and the marker's height are not corrected; the
+    # node says so once at start-up).
+    camera_info_file: ""
+    # Height of the marker plate (the red and blue markers' plane) above the
+    # floor, metres; used only with a camera_info_file. A Fire Bird V's plate
+    # is about 0.10 m up: measure yours from the floor to the markers' top.
+    # The sim's default picture is flat (config/arena.yaml scene
+    # plate_height_m: 0).
+    marker_height_m: 0.10
     # --- node --------------------------------------------------------------
     # Seconds between two error (or "robot not found") log lines of the same
     # kind; a bad camera stream must not flood the log.

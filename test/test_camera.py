@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from gridnav_core.camera_info import CameraInfo
 from gridnav_perception import camera
 from gridnav_perception.camera import (CONNECTING, DEVICE, ENDED, FILE, STREAM, STREAMING, CameraReader,
                                        CaptureSettings, FramePacer, Link, SourceError, parse_source)
@@ -128,20 +129,14 @@ def test_frames_become_8_bit_bgr_of_the_asked_size():
         camera.fit_frame(np.zeros((4, 4, 2), np.uint8))
 
 
-def test_camera_info_is_zero_when_uncalibrated_and_the_matrix_otherwise():
-    info = camera.camera_info_fields([0.0] * 9, [0.0] * 5)
-    assert info.distortion_model == "plumb_bob" and not any(info.k + info.r + info.p)
-    k = [600.0, 0.0, 320.0, 0.0, 610.0, 256.0, 0.0, 0.0, 1.0]
-    info = camera.camera_info_fields(k, [0.1, -0.2, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0])
-    assert info.distortion_model == "rational_polynomial" and info.k == k
-    assert info.p == [600.0, 0.0, 320.0, 0.0, 0.0, 610.0, 256.0, 0.0, 0.0, 0.0, 1.0, 0.0]
-    assert info.r == [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
-    with pytest.raises(ValueError, match="camera_matrix must be 9 finite numbers"):
-        camera.camera_info_fields([1.0] * 4, [0.0] * 5)
-    with pytest.raises(ValueError, match="fx, fy > 0"):
-        camera.camera_info_fields([600.0, 0, 320, 0, 610, 256, 0, 0, 2.0], [0.0] * 5)
-    with pytest.raises(ValueError, match="distortion must be 5"):
-        camera.camera_info_fields(k, [0.0] * 3)
+def test_camera_info_is_the_files_calibration_at_its_size_and_zeros_otherwise():
+    k = (600.0, 0.0, 320.0, 0.0, 610.0, 256.0, 0.0, 0.0, 1.0)
+    calibration = CameraInfo(640, 512, k, (0.1, -0.2, 0.0, 0.0, 0.05))
+    assert camera.camera_info_fields(calibration, 640, 512) is calibration
+    for info in (camera.camera_info_fields(None, 640, 512), camera.camera_info_fields(calibration, 1280, 720)):
+        assert info.distortion_model == "plumb_bob" and not any(info.k + info.r + info.p)   # REP 104: uncalibrated
+    assert (camera.camera_info_fields(calibration, 1280, 720).width,
+            camera.camera_info_fields(calibration, 1280, 720).height) == (1280, 720)
 
 
 # ------------------------------------------------------------------ the reader, step by step

@@ -10,7 +10,7 @@ from gridnav_core.config import ConfigError
 from gridnav_sim.physical.robot import DiffDriveRobot, MotionNoise, RobotGeometry, Verdict, normalize
 
 GEOMETRY = RobotGeometry.from_config()
-CELL = config.load("arena.yaml")["arena"]["cell_size_m"]
+CELL = config.load("gridnav.yaml")["arena"]["cell_size_m"]
 IDEAL = MotionNoise.from_config("grid")
 PHYSICAL = MotionNoise.from_config("physical")
 DRIVE = GEOMETRY.drive_time_per_cell(CELL)

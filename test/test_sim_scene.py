@@ -10,7 +10,7 @@ import pytest
 
 from gridnav_core import config
 from gridnav_core.config import ConfigError
-from gridnav_core.gridworld import GridSpec
+from gridnav_core.gridworld import GridSpec, cell_size_m
 from gridnav_perception.extractor import GridExtractor
 from gridnav_perception.settings import PerceptionConfig
 from gridnav_sim.physical.camera import CameraModel, CameraNoise, FrameEffects, marker_discs
@@ -20,7 +20,7 @@ from gridnav_sim.scene import (Lens, OverheadView, PinholeCamera, Prism, SceneRe
 
 SPEC = GridSpec.from_config()
 ARENA = config.load("arena.yaml")
-CELL_M = ARENA["arena"]["cell_size_m"]
+CELL_M = cell_size_m()
 STYLE = RenderStyle.from_config()
 FLAT = SceneStyle.from_config()
 RAISED = SceneStyle.from_config(obstacle_height_m=0.12, plate_height_m=0.10)

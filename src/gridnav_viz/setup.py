@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         # Each package installs its own config files (gridnav_core.config finds them there).
-        # arena.yaml (the cell size in metres) is gridnav_sim's too; viz must not need the sim.
+        # arena.yaml (the robot and the blocks in metres) is gridnav_sim's too; viz must not need the sim.
         ("share/" + PACKAGE + "/config", ["../../config/viz.yaml", "../../config/arena.yaml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the

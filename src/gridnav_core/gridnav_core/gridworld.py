@@ -312,6 +312,24 @@ class GridSpec:
         return Outcome(arrived, -cost, False, False, False, False, cost)
 
 
+def cell_size_m(cfg: Mapping | None = None) -> float:
+    """Metres per cell on the floor: ``arena.cell_size_m`` of ``config/gridnav.yaml`` (or a parsed mapping).
+
+    Not a number of the paper's model (the grid world is in cells); the one
+    metric scale the physical arena model, perception's camera geometry and
+    the live view share. ConfigError when it is missing or not a positive number.
+    """
+    cfg = _config.load() if cfg is None else cfg
+    try:
+        value = cfg["arena"]["cell_size_m"]
+    except (KeyError, TypeError):
+        raise _config.ConfigError(f"{_config.MODEL_FILE} must give arena.cell_size_m (metres per cell)") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise _config.ConfigError(f"arena.cell_size_m in {_config.MODEL_FILE} must be a positive number of metres, "
+                                  f"got {value!r}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class Outcome:
     """The result of one move. ``cost`` is the move's length (1 or 1.41), bumps included."""

@@ -32,6 +32,8 @@ from typing import Callable, NamedTuple
 import cv2
 import numpy as np
 
+from gridnav_core.camera_info import CameraInfo
+
 DEVICE, FILE, STREAM = "device", "file", "stream"
 CONNECTING, STREAMING, ENDED = "connecting", "streaming", "ended"
 
@@ -240,35 +242,12 @@ def target_size(width: int, height: int, want_width: int, want_height: int) -> t
     return width, height
 
 
-class CameraInfoFields(NamedTuple):
-    distortion_model: str
-    d: list[float]
-    k: list[float]
-    r: list[float]
-    p: list[float]
-
-
-DISTORTION_MODELS = {5: "plumb_bob", 8: "rational_polynomial"}
-
-
-def camera_info_fields(camera_matrix, distortion) -> CameraInfoFields:
-    """CameraInfo's calibration from the parameters; all zeros (REP 104: uncalibrated) when
-    ``camera_matrix`` is all zeros. ValueError names a malformed matrix."""
-    k = [float(v) for v in camera_matrix]
-    d = [float(v) for v in distortion]
-    if len(k) != 9 or not all(math.isfinite(v) for v in k):
-        raise ValueError(f"camera_matrix must be 9 finite numbers fx, 0, cx, 0, fy, cy, 0, 0, 1 "
-                         f"(all 0: uncalibrated), got {camera_matrix!r}")
-    if len(d) not in DISTORTION_MODELS or not all(math.isfinite(v) for v in d):
-        raise ValueError(f"distortion must be 5 (plumb_bob: k1, k2, t1, t2, k3) or 8 (rational_polynomial) "
-                         f"finite numbers, got {distortion!r}")
-    if not any(k):
-        return CameraInfoFields(DISTORTION_MODELS[len(d)], d, [0.0] * 9, [0.0] * 9, [0.0] * 12)
-    if not (k[0] > 0 and k[4] > 0 and k[8] == 1.0 and k[1] == k[3] == k[6] == k[7] == 0.0):
-        raise ValueError(f"camera_matrix must read fx, 0, cx, 0, fy, cy, 0, 0, 1 with fx, fy > 0, got {k}")
-    # A monocular camera: no rectification; the projection is the camera matrix with a zero fourth column.
-    p = [k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0]
-    return CameraInfoFields(DISTORTION_MODELS[len(d)], d, k, [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], p)
+def camera_info_fields(calibration: CameraInfo | None, width: int, height: int) -> CameraInfo:
+    """What ``camera/camera_info`` says for a ``width`` x ``height`` frame: the calibration (its camera_info
+    file) when it belongs to frames of that size, else the size alone (K zeros: uncalibrated, REP 104)."""
+    if calibration is not None and (calibration.width, calibration.height) == (width, height):
+        return calibration
+    return CameraInfo.uncalibrated(width, height)
 
 
 # ------------------------------------------------------------------ the reader

@@ -4,8 +4,9 @@
     ros2 run gridnav_perception camera --ros-args -p source:=arena.avi
 
 Publishes ``camera/image_raw`` (``bgr8``, what perception reads) and
-``camera/camera_info`` (the frame size and frame id; the calibration from
-``camera_matrix``, zeros when uncalibrated) for every frame, at up to
+``camera/camera_info`` (the frame size and frame id; K and D from the
+``camera_info_file`` that ``python -m gridnav_perception.calibrate_lens``
+wrote, the one file perception reads too; zeros when uncalibrated) for every frame, at up to
 ``rate_hz``, and its health on ``diagnostics``. Types and QoS:
 :mod:`gridnav_core.interfaces`. The logic (source, retries, pacing) is
 :mod:`gridnav_perception.camera`, which reads the source on a thread of its
@@ -27,7 +28,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from gridnav_core import composition, diagnostics, image, interfaces as ifc
+from gridnav_core import camera_info, composition, diagnostics, image, interfaces as ifc
 from gridnav_core.node import ParameterError, declare_parameters, log, publish_diagnostics, require, run
 
 from .camera import (ENDED, FILE, STREAMING, CameraReader, CaptureSettings, camera_info_fields, check_file,
@@ -46,8 +47,8 @@ DESCRIPTIONS = {
     "frame_id": "frame_id of the images and the camera info",
     "retry_period_s": "seconds between attempts to open a missing or dropped camera or stream",
     "log_repeat_s": "seconds between two log lines about a source that still cannot be opened",
-    "camera_matrix": "camera matrix K, row-major fx 0 cx 0 fy cy 0 0 1; all zeros: uncalibrated",
-    "distortion": "distortion coefficients: 5 (plumb_bob) or 8 (rational_polynomial)",
+    "camera_info_file": "camera_info YAML file (K and D, camera_info_manager format) published on camera_info; "
+                        "'': uncalibrated (zeros)",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
 }
 EVENTS_PERIOD = 0.1   # s: how often the reader's lines are logged
@@ -73,8 +74,8 @@ class CameraNode(Node):
         try:
             self.source = parse_source(p.source)
             check_file(self.source)
-            self.calibration = camera_info_fields(p.camera_matrix, p.distortion)
-        except ValueError as exc:   # SourceError, a malformed matrix: the user's, exit 2
+            self.calibration = camera_info.read(p.camera_info_file) if p.camera_info_file else None
+        except ValueError as exc:   # SourceError, a malformed camera info file: the user's, exit 2
             raise ParameterError(f"{NODE_NAME}: {exc}") from None
         settings = CaptureSettings(rate_hz=p.rate_hz, width=p.width, height=p.height, loop=p.loop,
                                    retry_period_s=p.retry_period_s, remind_s=p.log_repeat_s, fourcc=p.fourcc)
@@ -93,6 +94,7 @@ class CameraNode(Node):
         self._wake = self.create_guard_condition(self._on_frame)
         self.consumer_errors = 0
         self.published = 0
+        self._size_warned = False
         self.reader = CameraReader(self.source, settings, self._store, capture=capture)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(EVENTS_PERIOD, self._log_events, clock=steady)
@@ -102,7 +104,7 @@ class CameraNode(Node):
         self.get_logger().info(
             f"camera: {self.source.kind} {self.source.label} -> {self.pub_image.topic_name}, "
             f"{self.pub_info.topic_name} (bgr8, {size}, up to {p.rate_hz:g} Hz, frame {p.frame_id!r}"
-            f"{', uncalibrated' if not any(self.calibration.k) else ''})")
+            f", {'calibration ' + p.camera_info_file if self.calibration else 'uncalibrated'})")
         self.reader.start()
 
     # ------------------------------------------------------------ frames
@@ -117,7 +119,14 @@ class CameraNode(Node):
             frame, self._newest = self._newest, None
         if frame is None:
             return
-        p, cal = self.params, self.calibration
+        p = self.params
+        cal = camera_info_fields(self.calibration, frame.shape[1], frame.shape[0])
+        if self.calibration is not None and cal is not self.calibration and not self._size_warned:
+            self._size_warned = True   # a calibration of another size would be wrong: zeros go out instead
+            self.get_logger().warning(
+                f"frames are {frame.shape[1]}x{frame.shape[0]} but {p.camera_info_file} is for "
+                f"{self.calibration.width}x{self.calibration.height}; camera_info goes out uncalibrated "
+                f"(set width and height, or calibrate at this size)")
         now = self.get_clock().now()
         handed = 0
         try:
@@ -132,8 +141,8 @@ class CameraNode(Node):
         if not handed or composition.readers_elsewhere(self.image_topic, self.pub_image.get_subscription_count()):
             self.pub_image.publish(image.fill(msg, frame, "bgr8"))
         self.pub_info.publish(CameraInfo(header=msg.header, height=frame.shape[0], width=frame.shape[1],
-                                         distortion_model=cal.distortion_model, d=cal.d, k=cal.k, r=cal.r,
-                                         p=cal.p))
+                                         distortion_model=cal.distortion_model, d=list(cal.d), k=list(cal.k),
+                                         r=list(cal.r), p=list(cal.p)))
         self.published += 1
 
     # ------------------------------------------------------------ timers

@@ -25,6 +25,13 @@ One frame costs two small warps instead of any full-frame work:
 
 Its parameters are :class:`~gridnav_perception.settings.PerceptionConfig`.
 
+How pixels become cells is :mod:`gridnav_perception.geometry`: uncalibrated,
+the four corners' homography (both warps above are perspective warps);
+with a camera_info (K and D: ``camera_info_file``), the canonical image is
+sampled through the lens, the pose patch lies on the marker plate's plane
+(``marker_height_m`` up) and the markers' centroids are undistorted and put
+on that plane, so the pose is the point of the floor under the plate's centre.
+
 Cell coordinates follow the simulator: x along columns, y along rows, both in
 cell units from the arena's top-left corner; the heading is clockwise from
 north (towards row 0) in radians, in (-pi, pi]. A pose measured in the margin,
@@ -42,8 +49,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from gridnav_core.gridworld import GridSpec
+from gridnav_core import camera_info as _camera_info
+from gridnav_core.config import ConfigError
+from gridnav_core.gridworld import GridSpec, cell_size_m
 
+from .geometry import CameraGeometry, FloorHomography, geometry_for
 from .settings import HUE_MAX, PerceptionConfig
 
 _NEAR_CELLS = 0.25   # a marker in the fine patch is the blob within this distance of the coarse one
@@ -92,27 +102,31 @@ class Detection:
 
 
 class GridExtractor:
-    """Reads frames of one calibrated camera: ``extract(bgr_frame) -> Detection | None``."""
+    """Reads frames of one calibrated camera: ``extract(bgr_frame) -> Detection | None``.
 
-    def __init__(self, config: PerceptionConfig | None = None, spec: GridSpec | None = None):
+    ``camera_info``: the camera's K and D (a :class:`gridnav_core.camera_info.CameraInfo`), instead of
+    the config's ``camera_info_file``; without either, the geometry is uncalibrated.
+    """
+
+    def __init__(self, config: PerceptionConfig | None = None, spec: GridSpec | None = None,
+                 camera_info: _camera_info.CameraInfo | None = None):
         self.config = config or PerceptionConfig.from_yaml()
         self.config.validate()
         self.spec = spec or GridSpec.from_config()
         cfg, spec = self.config, self.spec
+        self.geometry: FloorHomography | CameraGeometry = _geometry(cfg, spec, camera_info)
         self._obstacle = ColourRange(cfg.obstacle_hue, cfg.obstacle_min_saturation, cfg.obstacle_min_value)
         self._front = ColourRange(cfg.front_marker_hue, cfg.front_marker_min_saturation, cfg.front_marker_min_value)
         self._rear = ColourRange(cfg.rear_marker_hue, cfg.rear_marker_min_saturation, cfg.rear_marker_min_value)
-        # cell coordinates -> image pixels, from the four calibrated corners
-        cell_corners = np.array([[0, 0], [spec.cols, 0], [spec.cols, spec.rows], [0, spec.rows]], np.float32)
-        self.cell_to_image = cv2.getPerspectiveTransform(cell_corners, cfg.corners_array().astype(np.float32))
-        self.image_to_cell = np.linalg.inv(self.cell_to_image)  # for tools that map pixels back to cells
         g = cfg.grid_pixels_per_cell
         self._grid_size = (spec.cols * g, spec.rows * g)  # (width, height), as OpenCV wants
-        self._grid_map = self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0)
-        # The search image: the arena and a margin of m canonical pixels around it.
+        self._grid_warp = self.geometry.warp(g, 0.0, 0.0, self._grid_size, black_outside=False)
+        self._views = {g: self._grid_warp}               # canonical views by pixels per cell (the debug image's)
+        # The search image: the arena and a margin of m canonical pixels around it. What lies beyond the
+        # frame is black, not copies of its edge: a marker cut by the frame's edge must not be smeared out.
         m = self._margin_px = int(round(cfg.robot_search_margin_cells * g))
         self._search_size = (spec.cols * g + 2 * m, spec.rows * g + 2 * m)
-        self._search_map = self.cell_to_image @ _pixels_to_cells(g, -m / g, -m / g)
+        self._search_warp = self.geometry.warp(g, -m / g, -m / g, self._search_size, black_outside=True)
         p = cfg.pose_pixels_per_cell
         # The pose patch reaches past the body, so markers are whole even if the coarse centre is off.
         self._patch_half = 1.25 * cfg.body_radius_cells
@@ -129,6 +143,21 @@ class GridExtractor:
         self._occlusion = np.zeros((self._grid_size[1], self._grid_size[0]), np.uint8)
 
     # ------------------------------------------------------------------ public
+    @property
+    def calibrated(self) -> bool:
+        """True with a camera_info: the lens and the marker's height are corrected."""
+        return self.geometry.calibrated
+
+    @property
+    def cell_to_image(self) -> np.ndarray:
+        """The four floor corners' homography, cells to pixels (the uncalibrated mapping; tools draw with it)."""
+        return FloorHomography(self.spec, self.config.corners_array()).cell_to_image if self.calibrated \
+            else self.geometry.cell_to_image
+
+    @property
+    def image_to_cell(self) -> np.ndarray:
+        return np.linalg.inv(self.cell_to_image)
+
     def extract(self, frame: np.ndarray) -> Detection | None:
         """The state and pose a BGR uint8 frame shows, or ``None`` when the robot is not found."""
         frame, to_hsv = self._readable(frame)
@@ -168,12 +197,12 @@ class GridExtractor:
         one of ``pixels_per_cell`` (a larger one to look at: the debug image)."""
         frame, to_hsv = self._readable(frame)
         g = pixels_per_cell or self.config.grid_pixels_per_cell
-        if g == self.config.grid_pixels_per_cell:
-            grid = self._warp_grid(frame)
-        else:
-            grid = cv2.warpPerspective(frame, self.cell_to_image @ _pixels_to_cells(g, 0.0, 0.0),
-                                       (self.spec.cols * g, self.spec.rows * g),
-                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        if g not in self._views:
+            if len(self._views) > 3:   # a few sizes at most (the calibrated maps cost memory)
+                self._views = {self.config.grid_pixels_per_cell: self._grid_warp}
+            self._views[g] = self.geometry.warp(g, 0.0, 0.0, (self.spec.cols * g, self.spec.rows * g),
+                                                black_outside=False)
+        grid = self._views[g](frame)
         return grid if to_hsv == cv2.COLOR_BGR2HSV else np.ascontiguousarray(grid[:, :, ::-1])
 
     # --------------------------------------------------------------- internals
@@ -192,17 +221,12 @@ class GridExtractor:
         return frame, cv2.COLOR_BGR2HSV
 
     def _warp_grid(self, frame: np.ndarray) -> np.ndarray:
-        """The canonical top-down image of the arena."""
-        return cv2.warpPerspective(frame, self._grid_map, self._grid_size,
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        """The canonical top-down image of the arena (the floor)."""
+        return self._grid_warp(frame)
 
     def _warp_search(self, frame: np.ndarray) -> np.ndarray:
-        """The canonical top-down image of the arena and the search margin around it. What lies
-        beyond the frame is black, not copies of its edge: a marker cut by the frame's edge must
-        not be smeared out into the margin."""
-        return cv2.warpPerspective(frame, self._search_map, self._search_size,
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-                                   borderValue=0)
+        """The canonical top-down image of the arena and the search margin around it."""
+        return self._search_warp(frame)
 
     def _find_robot(self, frame: np.ndarray, to_hsv: int, search: np.ndarray, m: int,
                     arena_value: float) -> Pose | None:
@@ -214,9 +238,10 @@ class GridExtractor:
         rears = _blobs(self._rear.mask(search), self._min_marker_px_grid, k)
         if not fronts or not rears:
             return None
-        # canonical pixel (u, v) has its centre at cell coordinates ((u - m + 0.5) / g, (v - m + 0.5) / g)
-        fronts = [((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in fronts]
-        rears = [((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in rears]
+        # canonical pixel (u, v) has its centre at cell coordinates ((u - m + 0.5) / g, (v - m + 0.5) / g) of the
+        # floor; the plate is seen there, and is measured on its own plane (calibrated: where the rays meet it)
+        fronts = self.geometry.to_marker_plane([((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in fronts])
+        rears = self.geometry.to_marker_plane([((u - m + 0.5) / g, (v - m + 0.5) / g) for u, v in rears])
         if k == 1:   # the largest of each colour, whatever their distance: the fine check decides
             return self._measure_pose(frame, to_hsv, fronts[0], rears[0], arena_value, near=False)[0]
         lo, hi = cfg.marker_separation_cells
@@ -257,7 +282,7 @@ class GridExtractor:
         p = cfg.pose_pixels_per_cell
         cx, cy = (front_xy[0] + rear_xy[0]) / 2.0, (front_xy[1] + rear_xy[1]) / 2.0
         x0, y0 = cx - self._patch_half, cy - self._patch_half
-        patch_map = self.cell_to_image @ _pixels_to_cells(p, x0, y0)
+        patch_map = self.geometry.patch_map(x0, y0, p, self._patch_px)   # on the marker plate's plane
         # Outside the frame is black, not a copy of the edge: a marker cut by the frame edge
         # must not be smeared outwards.
         patch = cv2.warpPerspective(frame, patch_map, (self._patch_px, self._patch_px),
@@ -275,8 +300,7 @@ class GridExtractor:
             rear = _largest_blob(self._rear.mask(hsv), self._min_marker_px_patch)
         if front is None or rear is None:
             return None, 0.0
-        fx, fy = x0 + (front[0] + 0.5) / p, y0 + (front[1] + 0.5) / p
-        rx, ry = x0 + (rear[0] + 0.5) / p, y0 + (rear[1] + 0.5) / p
+        (fx, fy), (rx, ry) = self.geometry.patch_points(patch_map, x0, y0, p, np.array([front, rear]))
         dx, dy = fx - rx, fy - ry
         lo, hi = cfg.marker_separation_cells
         if not lo <= math.hypot(dx, dy) <= hi:
@@ -304,7 +328,8 @@ class GridExtractor:
             # judge each cell by what is left in view.
             occlusion = self._occlusion
             occlusion[:] = 0
-            _disc(occlusion, pose.x * g - 0.5, pose.y * g - 0.5, self.config.body_radius_cells * g)
+            for x, y in self.geometry.body_on_floor(pose.x, pose.y):   # its foot, and its top seen at an angle
+                _disc(occlusion, x * g - 0.5, y * g - 0.5, self.config.body_radius_cells * g)
             green[occlusion != 0] = 0
             visible -= _per_cell(occlusion, spec.rows, spec.cols, g) / 255.0
         counts = _per_cell(green, spec.rows, spec.cols, g) / 255.0
@@ -312,10 +337,16 @@ class GridExtractor:
 
 
 # ------------------------------------------------------------------- helpers
-def _pixels_to_cells(pixels_per_cell: int, x0: float, y0: float) -> np.ndarray:
-    """Homography from a canonical image's pixel indices to cell coordinates (pixel centres)."""
-    s = 1.0 / pixels_per_cell
-    return np.array([[s, 0.0, x0 + 0.5 * s], [0.0, s, y0 + 0.5 * s], [0.0, 0.0, 1.0]])
+def _geometry(cfg: PerceptionConfig, spec: GridSpec,
+              info: _camera_info.CameraInfo | None) -> FloorHomography | CameraGeometry:
+    """The geometry of a config: calibrated by ``info``, or by its camera_info_file, or not at all."""
+    if info is None and cfg.camera_info_file:
+        info = _camera_info.read(cfg.camera_info_file)
+    if info is not None and info.calibrated and (info.width, info.height) != (cfg.image_width, cfg.image_height):
+        raise ConfigError(f"the camera info ({info.name}) is for {info.width}x{info.height} frames, but image_width x "
+                          f"image_height is {cfg.image_width}x{cfg.image_height}: calibrate the lens at the size the "
+                          f"camera streams")
+    return geometry_for(spec, cfg.corners_array(), info, cell_size_m(), cfg.marker_height_m)
 
 
 def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:

@@ -8,7 +8,8 @@ uses them is :mod:`gridnav_perception.extractor`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+import math
+from dataclasses import MISSING, dataclass, fields
 from typing import Mapping
 
 import numpy as np
@@ -49,6 +50,12 @@ DESCRIPTIONS = {
                                  "0: the arena only",
     "marker_candidates": "how many of the largest red and of the largest blue blobs are tried as the marker pair; "
                          "the pair kept passes the separation and body checks (1: the largest of each only)",
+    # --- camera geometry (the lens's calibration and the marker's height) ---
+    "camera_info_file": "camera_info YAML file (camera_info_manager format: K and D, from "
+                        "`python -m gridnav_perception.calibrate_lens`) of the camera the corners were clicked in; "
+                        "'': uncalibrated (lens distortion and the marker's height are not corrected)",
+    "marker_height_m": "height of the robot's marker plate (the markers' plane) above the floor, metres; "
+                       "used with a camera_info_file",
 }
 
 HUE_MAX = 179  # OpenCV stores hue as degrees / 2 in 8 bits
@@ -80,18 +87,22 @@ class PerceptionConfig:
     body_min_fraction: float
     robot_search_margin_cells: float
     marker_candidates: int
+    # camera geometry (gridnav_perception.geometry)
+    camera_info_file: str = ""
+    marker_height_m: float = 0.0
 
     @classmethod
     def from_parameters(cls, values: Mapping, **overrides) -> "PerceptionConfig":
         """Build from a parameter mapping (names of :data:`DESCRIPTIONS`); extra keys are ignored."""
         merged = {**values, **overrides}
-        missing = sorted(f.name for f in fields(cls) if f.name not in merged)
+        missing = sorted(f.name for f in fields(cls) if f.name not in merged and f.default is MISSING)
         if missing:
             raise _config.ConfigError(f"perception parameters missing: {', '.join(missing)}")
         kwargs = {}
         for f in fields(cls):
-            # f.type is the annotation's text (postponed annotations), which names the parser
-            kwargs[f.name] = _PARSERS[f.type](f.name, merged[f.name])
+            if f.name in merged:   # one with a default may be left out (the geometry: uncalibrated)
+                # f.type is the annotation's text (postponed annotations), which names the parser
+                kwargs[f.name] = _PARSERS[f.type](f.name, merged[f.name])
         config = cls(**kwargs)
         config.validate()
         return config
@@ -137,6 +148,7 @@ class PerceptionConfig:
             raise bad(f"marker_separation_cells must be 0 < min < max <= 2 * body_radius_cells "
                       f"({2 * self.body_radius_cells:g}), got [{lo:g}, {hi:g}]")
         _check_corners(self.corners_array(), self.image_width, self.image_height)
+        _check_geometry(self)
 
     def corners_array(self) -> np.ndarray:
         """(4, 2) float: top-left, top-right, bottom-right, bottom-left, image pixels."""
@@ -164,6 +176,19 @@ def _check_corners(corners: np.ndarray, width: int, height: int) -> None:
         raise bad(f"arena_corners enclose only {area:.1f} square pixels; the arena must be visible")
 
 
+def _check_geometry(config: PerceptionConfig) -> None:
+    """The camera geometry's own parameters (the file itself is read by the extractor)."""
+    if not math.isfinite(config.marker_height_m) or not 0.0 <= config.marker_height_m < 2.0:
+        raise _config.ConfigError(f"marker_height_m must lie in 0..2 metres (the plate's height above the floor), "
+                                  f"got {config.marker_height_m}")
+
+
+def _text(name: str, value) -> str:
+    if not isinstance(value, str):
+        raise _config.ConfigError(f"{name} must be a string, got {value!r}")
+    return value
+
+
 def _sequence(name: str, value, length: int):
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != length:
         raise _config.ConfigError(f"{name} must be a list of {length} numbers, got {value!r}")
@@ -183,6 +208,7 @@ def _number(name: str, value) -> float:
 
 
 _PARSERS = {
+    "str": _text,
     "int": _integer,
     "float": _number,
     "tuple[int, int]": lambda name, v: tuple(_integer(name, x) for x in _sequence(name, v, 2)),

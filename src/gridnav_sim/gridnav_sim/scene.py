@@ -54,6 +54,7 @@ import numpy as np
 from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
 
+from .physical.robot import arena_cell_size_m
 from .render import OBSTACLE_INSET_CELLS, ArenaRenderer, Disc, RenderStyle
 
 ARENA_FILE = "arena.yaml"
@@ -452,10 +453,7 @@ class SceneRenderer:
         """The sim's overhead camera: arena.yaml's ``overhead_camera`` (entries replaced by ``view``) and ``scene``."""
         cfg = _config.load(ARENA_FILE) if cfg is None else cfg
         style = style or RenderStyle.from_config()
-        try:
-            cell_m = float(cfg["arena"]["cell_size_m"])
-        except (KeyError, TypeError, ValueError):
-            raise _config.ConfigError(f"{ARENA_FILE} has no arena.cell_size_m") from None
+        cell_m = arena_cell_size_m(cfg)
         camera = OverheadView.from_config(cfg, **view).camera(spec, cell_m, style.width, style.height,
                                                                style.margin_px)
         return cls(spec, camera, cell_m, style, SceneStyle.from_config(cfg))
@@ -666,6 +664,47 @@ class SceneRenderer:
             t = np.arange(n)[:, None] / n
             out.append(a + t * (b - a))
         return np.concatenate(out)
+
+
+def floor_picture(camera: PinholeCamera, picture: np.ndarray, metres_per_pixel: float,
+                  origin_m: tuple[float, float] = (0.0, 0.0),
+                  outside_rgb: Sequence[int] = (165, 160, 150)) -> np.ndarray:
+    """What ``camera`` sees of a flat picture lying on the floor (a printed checkerboard, a mat), lens included.
+
+    ``picture`` (H x W x 3 uint8) lies with its top-left corner at ``origin_m``
+    (world metres, x east, y south), its columns along x and its rows along y,
+    ``metres_per_pixel`` per picture pixel; the floor around it is
+    ``outside_rgb`` and what lies above the horizon the scene's wall colour is
+    not drawn (black). Each frame pixel is looked up through its ray (bilinear
+    in the picture: a picture pixel about a frame pixel wide gives edges about a
+    pixel soft, as a lens draws them).
+    """
+    if not metres_per_pixel > 0:
+        raise ValueError(f"metres_per_pixel must be positive, got {metres_per_pixel!r}")
+    floor = camera.floor_points()
+    map_x = ((floor[..., 0] - origin_m[0]) / metres_per_pixel - 0.5).astype(np.float32)
+    map_y = ((floor[..., 1] - origin_m[1]) / metres_per_pixel - 0.5).astype(np.float32)
+    missed = ~np.isfinite(map_x) | ~np.isfinite(map_y)
+    map_x[missed] = -1e6
+    map_y[missed] = -1e6
+    img = cv2.remap(np.ascontiguousarray(picture), np.clip(map_x, -1e6, 1e6), np.clip(map_y, -1e6, 1e6),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=tuple(int(c) for c in outside_rgb))
+    img[missed] = 0
+    return img
+
+
+def checkerboard(inner: tuple[int, int], square_px: int, border_squares: float = 1.0) -> np.ndarray:
+    """An RGB checkerboard of ``inner`` (columns, rows) inner corners, ``square_px`` pixels a square, on
+    white paper ``border_squares`` squares wide around it (what OpenCV's findChessboardCorners looks for).
+    The first square (top-left) is black."""
+    cols, rows = inner[0] + 1, inner[1] + 1
+    b = int(round(border_squares * square_px))
+    board = np.full((rows * square_px + 2 * b, cols * square_px + 2 * b, 3), 255, np.uint8)
+    for r in range(rows):
+        for c in range(cols):
+            if (r + c) % 2 == 0:
+                board[b + r * square_px:b + (r + 1) * square_px, b + c * square_px:b + (c + 1) * square_px] = 20
+    return board
 
 
 def overhead_renderer(spec: GridSpec, cfg: Mapping | None = None, style: RenderStyle | None = None):

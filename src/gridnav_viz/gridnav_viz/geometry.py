@@ -7,7 +7,7 @@ z up, so RViz and Foxglove draw the arena as seen from above without any setting
   line): the bottom-left corner of the picture the camera sees;
 - x east, along the columns: column c spans x in [c, c + 1) cells;
 - y north, towards the end line (row 0): row r spans y in [rows - r - 1, rows - r) cells;
-- one cell is ``cell_size_m`` metres (config/arena.yaml, 0.25 m).
+- one cell is ``cell_size_m`` metres (config/gridnav.yaml, 0.25 m).
 
 So cell (r, c)'s centre is at ((c + 0.5) * cell, (rows - r - 0.5) * cell), the goal row (row 0,
 along the end line) spans y in [(rows - 1) * cell, rows * cell], and a pose of ``robot_pose`` (x column,
@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 from gridnav_core import config
-from gridnav_core.gridworld import GridSpec
+from gridnav_core.gridworld import GridSpec, cell_size_m
 
 FRAME_ID = "arena"
 
@@ -37,11 +37,12 @@ class ArenaFrame:
 
     @classmethod
     def from_config(cls, spec: GridSpec | None = None) -> "ArenaFrame":
-        """The frame of the configured arena: rows and columns from config/gridnav.yaml, the cell
-        size from config/arena.yaml (ConfigError when it is missing or not a positive number)."""
+        """The frame of the configured arena: rows, columns and the cell size from config/gridnav.yaml,
+        the robot and the blocks from config/arena.yaml (ConfigError when one is missing or not a
+        positive number)."""
         spec = spec or GridSpec.from_config()
         data = config.load("arena.yaml")
-        cell = _metres(data, "arena", "cell_size_m")
+        cell = cell_size_m()
         return cls(spec.rows, spec.cols, cell, robot_radius_m=_metres(data, "robot", "footprint_radius_m"),
                    obstacle_side_m=_metres(data, "arena", "obstacle_side_m"))
 

@@ -55,7 +55,7 @@ from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
 
 from ..arena import NOTHING, WORLDS, Advance, Arena, Pose, cell_of, normalize
-from .robot import ARENA_FILE, DiffDriveRobot, MotionNoise, RobotGeometry, Verdict
+from .robot import ARENA_FILE, DiffDriveRobot, MotionNoise, RobotGeometry, Verdict, arena_cell_size_m
 
 OUTCOMES = ("success", "collision", "timeout")
 CONTACT_RULES = ("cell", "footprint")
@@ -123,7 +123,7 @@ class WorldConfig:
             arena = cfg["arena"]
             rules = {f.name: arena[world][f.name] for f in fields(ArenaRules)}
             return cls(name=world, robot=RobotGeometry.from_config(cfg), motion=MotionNoise.from_config(world, cfg),
-                       rules=ArenaRules(**rules), cell_size_m=arena["cell_size_m"],
+                       rules=ArenaRules(**rules), cell_size_m=arena_cell_size_m(cfg),
                        obstacle_side_m=arena["obstacle_side_m"], contact_nudge_cells=arena["contact_nudge_cells"])
         except (KeyError, TypeError) as exc:
             raise _config.ConfigError(

@@ -48,6 +48,7 @@ from typing import Callable, Mapping, NamedTuple
 import numpy as np
 
 from gridnav_core import config as _config
+from gridnav_core.gridworld import cell_size_m
 
 from ..arena import WORLDS, Pose, normalize
 
@@ -82,6 +83,16 @@ def _number(section: str, name: str, value, minimum: float = 0.0, positive: bool
     if value < minimum:
         raise _config.ConfigError(f"{section}.{name} must be at least {minimum}, got {value}")
     return value
+
+
+def arena_cell_size_m(cfg: Mapping | None = None) -> float:
+    """Metres per cell: config/gridnav.yaml's ``arena.cell_size_m``, the one cell size the sim shares with
+    perception. ``cfg`` is an arena file's mapping; one that still gives ``arena.cell_size_m`` (it lived
+    there before) is refused with a ConfigError, so two cell sizes can never disagree."""
+    if cfg is not None and isinstance(cfg.get("arena"), Mapping) and "cell_size_m" in cfg["arena"]:
+        raise _config.ConfigError(f"arena.cell_size_m in {ARENA_FILE} has moved to {_config.MODEL_FILE} "
+                                  f"(arena.cell_size_m), which perception reads too; remove it from {ARENA_FILE}")
+    return cell_size_m()
 
 
 def _section(cfg: Mapping, *keys: str) -> Mapping:

@@ -6,7 +6,7 @@ a 3-D scene (:mod:`gridnav_sim.scene`: boxes with heights, the robot with its
 marker plate up, a camera of some height, tilt and lens) through the camera
 model (:mod:`gridnav_sim.physical.camera` with :class:`FrameEffects`), with
 what perception is told (the arena's four floor corners as a user clicks them
-on the picture) and the truth to hold its answer against: the robot's pose,
+on the picture; the camera's K and D, as a lens calibration gives them) and the truth to hold its answer against: the robot's pose,
 the cell that holds its centre (the sim's own rule, ``Arena.state``) and the
 obstacle cells.
 
@@ -35,6 +35,7 @@ from ..render import OBSTACLE_INSET_CELLS, RenderStyle
 from ..scene import ARENA_FILE, OverheadView, Prism, SceneRenderer, SceneStyle, box_footprint, distance_to_polygon
 from .arena import distance_to_square, obstacle_square
 from .camera import CameraModel, CameraNoise, FrameEffects
+from .robot import arena_cell_size_m
 
 #: The conditions and what each changes from ``base``.
 CONDITIONS: dict[str, str] = {
@@ -70,6 +71,8 @@ class WebcamFrame:
     agent: Cell                           # the cell that holds that centre
     obstacles: tuple[Cell, ...]
     settings: dict = field(default_factory=dict)   # what was drawn (camera, lens, effects...)
+    camera_info: dict = field(default_factory=dict)   # the camera's K and D, camera_info_manager's mapping
+    plate_height_m: float = 0.0                       # the marker plate's height above the floor
 
     @property
     def bgr(self) -> np.ndarray:
@@ -85,7 +88,7 @@ class WebcamScenes:
             raise ValueError(f"unknown condition {condition!r}; expected one of {', '.join(CONDITIONS)}")
         cfg = _config.load(ARENA_FILE) if cfg is None else cfg
         self.spec, self.condition = spec, condition
-        self.cell_m = float(cfg["arena"]["cell_size_m"])
+        self.cell_m = arena_cell_size_m(cfg)
         self.footprint_cells = float(cfg["robot"]["footprint_radius_m"]) / self.cell_m
         root = np.random.SeedSequence(seed)
         layout_seed, self._seed, camera_seed = root.spawn(3)
@@ -131,7 +134,7 @@ class WebcamScenes:
         settings = dict(changes, height_m=view.height_m, tilt_deg=view.tilt_deg, k1=view.k1, margin_px=margin,
                         effects=effects, strays=len(strays))
         return WebcamFrame(self.condition, rgb, renderer.arena_corners(camera), (x, y, heading), agent, obstacles,
-                           settings)
+                           settings, camera.camera_info(), self.scene.plate_height_m)
 
     # --------------------------------------------------------------- the draws
     def _changes(self) -> dict:
