@@ -13,11 +13,16 @@ cells)``: the sim's own truth (``Arena.state``, ``/sim/grid_state``), the rule
 the tests hold perception to; *wrong* when it differs; *no state* when
 perception finds no robot.
 
-Two perceptions read every frame: today's defaults (``config/perception.yaml``)
-and the one before the margin search and the pair choice
-(``robot_search_margin_cells: 0``, ``marker_candidates: 1``), so the table
-says what they changed, and their frame times are measured in the same run on
-the same frames (OpenCV on one thread; rendering is not timed).
+Three perceptions read every frame: today's defaults (``config/perception.yaml``:
+uncalibrated, no camera_info_file), the same calibrated (the camera's K and
+D, as a lens calibration gives them, and ``marker_height_m`` the plate's
+0.10 m: the camera geometry of gridnav_perception.geometry), and the one
+before the margin search and the pair choice (``robot_search_margin_cells: 0``,
+``marker_candidates: 1``), so the tables say what each changed; their frame
+times are measured in the same run on the same frames, one after the other
+for each frame (OpenCV on one thread; rendering is not timed). The agent cell
+is also counted over the frames whose robot stands at least 0.15 cell inside
+its cell (its centre that far from every edge of it).
 
 Writes docs/results/perception.md (or ``--out``; ``-`` for none): the table,
 the command and the machine. Intervals are Wilson 95% score intervals; a goal
@@ -39,6 +44,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gridnav_core.camera_info import CameraInfo
 from gridnav_core.gridworld import GridSpec
 from gridnav_perception.extractor import GridExtractor
 from gridnav_perception.settings import PerceptionConfig
@@ -46,7 +52,9 @@ from gridnav_sim.physical.webcam import CONDITIONS, WebcamScenes
 
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = {"robot_search_margin_cells": 0.0, "marker_candidates": 1}   # perception before this benchmark's issue
-VARIANTS = {"now": {}, "before": BEFORE}
+VARIANTS = {"now": {}, "before": BEFORE, "calibrated": {}}
+CALIBRATED = ("calibrated",)      # the variants given the frame's camera_info and plate height
+INSIDE_CELLS = 0.15               # "a robot at least 0.15 cell inside its cell" (issue 20's figure)
 
 
 @dataclass
@@ -59,6 +67,8 @@ class Tally:
     fp_cells: int = 0
     fn_cells: int = 0
     cell_right: int = 0         # frames with a state whose agent cell is the true one
+    inside_found: int = 0       # frames with a state whose robot is at least INSIDE_CELLS inside its cell
+    inside_right: int = 0       # ... and whose agent cell is the true one
     position: list = field(default_factory=list)     # cells, frames with a state
     heading: list = field(default_factory=list)      # degrees, frames with a state
     seconds: list = field(default_factory=list)      # extract() time, every frame
@@ -110,8 +120,12 @@ def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec, repeats:
     tally.fn_frames += bool(fn)
     tally.fp_cells += len(fp)
     tally.fn_cells += len(fn)
-    tally.cell_right += tuple(detection.cell) == tuple(frame.agent)
+    right = tuple(detection.cell) == tuple(frame.agent)
+    tally.cell_right += right
     x, y, heading = frame.pose
+    if min(x - math.floor(x), math.ceil(x) - x, y - math.floor(y), math.ceil(y) - y) >= INSIDE_CELLS:
+        tally.inside_found += 1
+        tally.inside_right += right
     tally.position.append(math.hypot(detection.pose.x - x, detection.pose.y - y))
     tally.heading.append(math.degrees(angle_error(detection.pose.heading, heading)))
     return outcome
@@ -128,18 +142,23 @@ def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict
         for _ in range(frames):
             frame = scenes.draw()
             corners = frame.corners.ravel().tolist()
+            info = CameraInfo.from_mapping(frame.camera_info, "the frame's camera")
             outcome = {}
             for variant, overrides in VARIANTS.items():
                 config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
-                                                    arena_corners=corners, **overrides)
-                outcome[variant] = read(tallies[variant], GridExtractor(config, spec), frame, spec, repeats)
+                                                    arena_corners=corners, marker_height_m=frame.plate_height_m,
+                                                    **overrides)
+                extractor = GridExtractor(config, spec, camera_info=info if variant in CALIBRATED else None)
+                outcome[variant] = read(tallies[variant], extractor, frame, spec, repeats)
             new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
         results[name] = (tallies, new_wrong)
         t = tallies["now"]
+        c = tallies["calibrated"]
         print(f"{name:20s} {frames} frames in {time.perf_counter() - started:.0f} s: exact {t.count('exact')}, "
               f"wrong {t.count('wrong')}, no state {t.count('none')} (before: exact {tallies['before'].count('exact')}"
               f", wrong {tallies['before'].count('wrong')}, no state {tallies['before'].count('none')}); "
-              f"new wrong {new_wrong}", flush=True)
+              f"new wrong {new_wrong}; calibrated: exact {c.count('exact')}, wrong {c.count('wrong')}, no state "
+              f"{c.count('none')}, position p95 {pct(c.position, 95):.3f}", flush=True)
     return results
 
 
@@ -206,6 +225,7 @@ def report(results: dict, frames: int, command: str, load: float) -> str:
             f"{100 * b.count('none') / n:.1f} → {100 * t.count('none') / n:.1f} | {new_wrong} | "
             f"{1000 * pct(b.seconds, 50):.2f} → {1000 * pct(t.seconds, 50):.2f} | "
             f"{1000 * pct(b.seconds, 95):.2f} → {1000 * pct(t.seconds, 95):.2f} |")
+    lines += calibrated_section(results, frames)
     lines += ["", "## Goals", ""]
     goals = []
     if "robot at the border" in results:
@@ -220,8 +240,96 @@ def report(results: dict, frames: int, command: str, load: float) -> str:
         met = k / frames <= 0.01 and w == 0
         goals.append(f"- **Look-alike colours** (no state at most 1%, no wrong state): no state {rate(k, frames)}%, "
                      f"{w} wrong states: **{'met' if met else 'not met'}**.")
+    goals += geometry_goals(results)
     lines += goals or ["(the goals' conditions were not run)"]
     return "\n".join(lines) + "\n"
+
+
+def inside_rate(t: Tally) -> str:
+    return f"{100 * t.inside_right / t.inside_found:.1f}" if t.inside_found else "-"
+
+
+def calibrated_section(results: dict, frames: int) -> list[str]:
+    """The calibrated perception's table, and what calibration changed (issue 20: camera geometry)."""
+    lines = ["", "## Calibrated: the lens and the marker's height", "",
+             "`calibrated`: the same perception given the camera's camera_info (K and D, what "
+             "`python -m gridnav_perception.calibrate_lens` gives for a lens; here the renderer's own) and "
+             "`marker_height_m: 0.10` (the plate's height): the camera's pose solved from the four corners "
+             "(`cv2.solvePnP`), the canonical images sampled through the lens, the markers' centroids undistorted "
+             "(`cv2.undistortPoints`) onto the plate's plane and the pose put on the floor under it "
+             "(docs/perception.md, \"Camera geometry\"). Columns as above; *agent cell >= 0.15*: over the frames "
+             "with a state whose robot stands at least 0.15 cell inside its cell (in every condition but robot "
+             "anywhere and robot at the border, all of them: the robot is placed 0.2-0.8 of its cell).", "",
+             "| condition | exact % | wrong % | no state % | obstacle FP % | obstacle FN % | agent cell % | "
+             "agent cell >= 0.15 % | position median / p95 | heading median / p95 | frame ms p95 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, (tallies, _) in results.items():
+        t, n = tallies["calibrated"], frames
+        found = max(t.found, 1)
+        lines.append(
+            f"| {name} | {rate(t.count('exact'), n)} | {rate(t.count('wrong'), n)} | {rate(t.count('none'), n)} | "
+            f"{100 * t.fp_frames / found:.1f} | {100 * t.fn_frames / found:.1f} | {100 * t.cell_right / found:.1f} | "
+            f"{inside_rate(t)} | {pct(t.position, 50):.3f} / {pct(t.position, 95):.3f} | "
+            f"{pct(t.heading, 50):.1f} / {pct(t.heading, 95):.1f} | {1000 * pct(t.seconds, 95):.2f} |")
+    lines += ["", "Uncalibrated (the first table) against calibrated, on the same frames in the same run: frame times "
+              "are comparable within this table only (the machine is shared; the ratio is what to read).", "",
+              "| condition | wrong % | agent cell % | agent cell >= 0.15 % | position median | position p95 | "
+              "frame ms median | frame ms p95 | p95 ratio |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, (tallies, _) in results.items():
+        u, c, n = tallies["now"], tallies["calibrated"], frames
+        lines.append(
+            f"| {name} | {100 * u.count('wrong') / n:.1f} → {100 * c.count('wrong') / n:.1f} | "
+            f"{100 * u.cell_right / max(u.found, 1):.1f} → {100 * c.cell_right / max(c.found, 1):.1f} | "
+            f"{inside_rate(u)} → {inside_rate(c)} | {pct(u.position, 50):.3f} → {pct(c.position, 50):.3f} | "
+            f"{pct(u.position, 95):.3f} → {pct(c.position, 95):.3f} | "
+            f"{1000 * pct(u.seconds, 50):.2f} → {1000 * pct(c.seconds, 50):.2f} | "
+            f"{1000 * pct(u.seconds, 95):.2f} → {1000 * pct(c.seconds, 95):.2f} | "
+            f"{pct(c.seconds, 95) / pct(u.seconds, 95):.2f} |")
+    return lines
+
+
+def geometry_goals(results: dict) -> list[str]:
+    """Issue 20's figures, on the calibrated perception's tilt and barrel rows (met: the point estimate)."""
+    goals = []
+    rows = [name for name in ("tilt", "barrel") if name in results]
+    if not rows:
+        return goals
+
+    def verdict(ok: bool) -> str:
+        return "**met**" if ok else "**not met**"
+
+    parts, ok = [], True
+    for name in rows:
+        c = results[name][0]["calibrated"]
+        median, p95 = pct(c.position, 50), pct(c.position, 95)
+        ok &= median <= 0.03 and p95 <= 0.06
+        parts.append(f"{name} {median:.3f} / {p95:.3f}")
+    goals.append(f"- **Position, calibrated** (tilt and barrel: median at most 0.03 cell, p95 at most 0.06): "
+                 f"{'; '.join(parts)}: {verdict(ok)}.")
+    parts, ok = [], True
+    for name in rows + [n for n in ("robot anywhere",) if n in results]:
+        c = results[name][0]["calibrated"]
+        share = 100 * c.inside_right / c.inside_found if c.inside_found else math.nan
+        ok &= share >= 99.0
+        parts.append(f"{name} {share:.1f}% of {c.inside_found} (robot anywhere in its cell: "
+                     f"{100 * c.cell_right / max(c.found, 1):.1f}% of {c.found})")
+    goals.append(f"- **Agent cell, calibrated** (right in at least 99% of the frames whose robot is at least 0.15 cell "
+                 f"inside its cell; the figure for a robot anywhere in its cell beside it): {'; '.join(parts)}: "
+                 f"{verdict(ok)}.")
+    if "barrel" in results:
+        c = results["barrel"][0]["calibrated"]
+        wrong = c.found - c.cell_right
+        goals.append(f"- **No wrong agent cell under strong barrel distortion, calibrated**: {wrong} of {c.found} "
+                     f"frames with a state: {verdict(wrong == 0)}.")
+    parts, ok = [], True
+    for name in rows:
+        u, c = results[name][0]["now"], results[name][0]["calibrated"]
+        ok &= 1000 * pct(c.seconds, 95) <= 1.5
+        parts.append(f"{name} {1000 * pct(c.seconds, 95):.2f} ms (uncalibrated {1000 * pct(u.seconds, 95):.2f} ms in "
+                     f"the same run)")
+    goals.append(f"- **Frame time, calibrated** (p95 at most 1.5 ms at 640x512, on this shared machine): "
+                 f"{'; '.join(parts)}: {verdict(ok)}.")
+    return goals
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,8 @@
 """The camera node as ``ros2 run gridnav_perception camera`` starts it, on its own domain.
 
 A short video rendered by the simulator (MJPG in AVI) is played into the perception node,
-which must read the rendered layout from it; a camera that is not there is named once,
+which must read the rendered layout from it, both nodes given one camera_info file (the
+camera publishes it, perception reads it); a camera that is not there is named once,
 retried, and the node stops cleanly; a file that is not there stops it at start-up.
 """
 
@@ -11,10 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
-from gridnav_core import diagnostics, interfaces as ifc
+from gridnav_core import camera_info, diagnostics, interfaces as ifc
 from gridnav_core.gridworld import GridSpec
 from gridnav_core.node import read_diagnostics
 from gridnav_sim.render import ArenaRenderer
+from gridnav_sim.scene import overhead_renderer
 from launch_harness import NodeProcess
 
 pytestmark = pytest.mark.ros
@@ -48,19 +50,26 @@ def wait_status(probe, name, predicate=lambda s: True, timeout=20.0) -> diagnost
     return found[0]
 
 
-def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain_id, video):
+def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain_id, video, tmp_path):
+    # the lens of the sim's default camera (straight down, no distortion; the plan's frames are flat)
+    lens = camera_info.CameraInfo.from_mapping(overhead_renderer(SPEC).camera.camera_info())
+    path = camera_info.write(tmp_path / "camera_info.yaml", lens)
     probe.subscribe(ifc.CAMERA_IMAGE, keep=5)
     probe.subscribe(ifc.CAMERA_INFO)
     probe.subscribe(ifc.GRID_STATE)
     probe.subscribe(ifc.DIAGNOSTICS)
     camera = NodeProcess("camera", domain_id=domain_id,
                          params={"source": str(video), "rate_hz": 15.0, "frame_id": "overhead",
-                                 "diagnostics_period_s": 0.3})
-    perception = NodeProcess("perception", domain_id=domain_id)
+                                 "diagnostics_period_s": 0.3, "camera_info_file": str(path)})
+    perception = NodeProcess("perception", domain_id=domain_id,
+                             params={"camera_info_file": str(path), "marker_height_m": 0.0})
     try:
         info = probe.wait_for("/camera/camera_info", timeout=30)
         assert (info.width, info.height, info.header.frame_id) == (640, 512, "overhead")
-        assert info.distortion_model == "plumb_bob" and not any(info.k) and not any(info.p)   # uncalibrated
+        # the file's K and D, as published
+        assert info.distortion_model == "plumb_bob" and tuple(info.k) == lens.k and tuple(info.d) == lens.d
+        assert tuple(info.p) == lens.p and tuple(info.r) == lens.r
+        perception.wait_for_output(r"perception: calibrated \(arena_camera: fx [\d.]+, fy [\d.]+, plumb_bob")
         frame = probe.wait_for("/camera/image_raw", timeout=10)
         assert (frame.encoding, frame.width, frame.height, frame.step) == ("bgr8", 640, 512, 1920)
         assert frame.header.frame_id == "overhead"
@@ -130,6 +139,17 @@ def test_a_file_that_cannot_be_played_stops_the_node_at_start(domain_id, tmp_pat
     assert camera.stop(expect=2) == 2
     assert re.search(error, camera.output()), camera.output()
     assert "Traceback" not in camera.output()
+
+
+def test_a_bad_camera_info_file_stops_camera_and_perception_with_one_line(domain_id, tmp_path):
+    path = tmp_path / "camera_info.yaml"
+    path.write_text("image_width: 640\nimage_height: 512\n")
+    for name, params in (("camera", {"source": "/dev/video99"}), ("perception", {})):
+        node = NodeProcess(name, domain_id=domain_id, params={**params, "camera_info_file": str(path)})
+        node.proc.wait(30)
+        assert node.stop(expect=2) == 2
+        assert re.search(rf"error: .*{path}\S* has no camera_matrix", node.output()), node.output()
+        assert "Traceback" not in node.output()
 
 
 def test_bad_camera_parameters_are_named(domain_id):

@@ -101,6 +101,9 @@ def test_frames_in_bgr8_and_rgb8_give_the_simulators_state_and_the_pose(rig):
         assert math.hypot(pose.x - agent[1] - 0.5, pose.y - agent[0] - 0.5) < 0.03, (encoding, agent, pose)
         error = abs((pose.theta - heading + math.pi) % (2 * math.pi) - math.pi)
         assert error <= HEADING_TOLERANCE, (encoding, math.degrees(heading), math.degrees(pose.theta))
+    # no camera_info_file: today's geometry, and one line that says what it does not correct
+    rig.node.wait_for_output(r"perception: uncalibrated \(no camera_info_file\): .*lens distortion and the "
+                             r"marker's height are not corrected", timeout=5)
 
 
 def test_a_best_effort_camera_is_served_through_the_standard_qos_override(probe, domain_id):

@@ -151,8 +151,9 @@ SIM_GRID_STATE = Topic("sim/grid_state", "std_msgs/msg/UInt8MultiArray", GROUND_
                        "ground truth: the grid state of each frame, laid out as /grid_state")
 
 # ------------------------------------------------------------------ watching and keeping
-CAMERA_INFO = Topic("camera/camera_info", "sensor_msgs/msg/CameraInfo", IMAGE, "camera", "people, tools",
-                    "the camera's frame size (and calibration, when known), with each frame")
+CAMERA_INFO = Topic("camera/camera_info", "sensor_msgs/msg/CameraInfo", IMAGE, "camera, sim (when read)",
+                    "people, tools", "the camera's frame size and its camera_info_file's K and D (zeros: "
+                    "uncalibrated), with each frame")
 Q_VALUES = Topic("agent/q_values", "std_msgs/msg/Float32MultiArray", EVENTS, "agent", "live view, people",
                  "the Q-values of the 8 headings for the state the agent acted on (dim label: headings)")
 DEBUG_IMAGE = Topic("perception/debug_image", "sensor_msgs/msg/Image", IMAGE, "perception (when read)", "people",

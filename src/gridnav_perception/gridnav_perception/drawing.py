@@ -1,7 +1,8 @@
 """Pictures of what perception read: the grid, the obstacle cells, the robot's pose. No ROS.
 
 One drawing, two uses: :func:`annotate` draws on the camera's own picture through the
-calibration's homography (``python -m gridnav_perception.calibrate --out``), and
+calibration's geometry (the corners' homography, or with a camera_info the lens, whose grid
+lines bend as the picture's do: ``python -m gridnav_perception.calibrate --out``), and
 :func:`debug_view` on the frame warped top-down (the node's ``perception/debug_image``).
 """
 
@@ -29,15 +30,20 @@ def draw_reading(out: np.ndarray, to_pixels: ToPixels, rows: int, cols: int,
     def pixels(points):
         return to_pixels(np.asarray(points, np.float64).reshape(-1, 2))
 
+    def line(a, b, pieces):   # in pieces, so that a lens's bend shows
+        t = np.linspace(0.0, 1.0, pieces + 1)[:, None]
+        return np.round(pixels(np.asarray(a, float) + t * (np.asarray(b, float) - a))).astype(np.int32)
+
     for r in range(rows + 1):
-        a, b = pixels([(0, r), (cols, r)])
-        cv2.line(out, _pt(a), _pt(b), GRID_BGR, thickness, cv2.LINE_AA)
+        cv2.polylines(out, [line((0, r), (cols, r), 4 * cols)], False, GRID_BGR, thickness, cv2.LINE_AA)
     for c in range(cols + 1):
-        a, b = pixels([(c, 0), (c, rows)])
-        cv2.line(out, _pt(a), _pt(b), GRID_BGR, thickness, cv2.LINE_AA)
+        cv2.polylines(out, [line((c, 0), (c, rows), 4 * rows)], False, GRID_BGR, thickness, cv2.LINE_AA)
     for r, c in obstacles:
-        quad = pixels([(c + 0.15, r + 0.15), (c + 0.85, r + 0.15), (c + 0.85, r + 0.85), (c + 0.15, r + 0.85)])
-        cv2.polylines(out, [np.round(quad).astype(np.int32)], True, OBSTACLE_BGR, 2 * thickness, cv2.LINE_AA)
+        quad = np.concatenate([line((c + 0.15, r + 0.15), (c + 0.85, r + 0.15), 4),
+                               line((c + 0.85, r + 0.15), (c + 0.85, r + 0.85), 4),
+                               line((c + 0.85, r + 0.85), (c + 0.15, r + 0.85), 4),
+                               line((c + 0.15, r + 0.85), (c + 0.15, r + 0.15), 4)])
+        cv2.polylines(out, [quad], True, OBSTACLE_BGR, 2 * thickness, cv2.LINE_AA)
     if pose is not None:
         tip = (pose.x + 0.45 * math.sin(pose.heading), pose.y - 0.45 * math.cos(pose.heading))
         centre, tip = pixels([(pose.x, pose.y), tip])
@@ -47,12 +53,10 @@ def draw_reading(out: np.ndarray, to_pixels: ToPixels, rows: int, cols: int,
 
 
 def annotate(frame: np.ndarray, extractor: GridExtractor, detection: Detection | None) -> np.ndarray:
-    """A copy of the camera's frame with the calibrated grid, the obstacle cells and the pose drawn on it."""
-    def to_image(points):
-        return cv2.perspectiveTransform(points.reshape(-1, 1, 2), extractor.cell_to_image).reshape(-1, 2)
-
+    """A copy of the camera's frame with the calibrated grid, the obstacle cells and the pose (on the floor)
+    drawn on it."""
     spec = extractor.spec
-    return draw_reading(frame.copy(), to_image, spec.rows, spec.cols,
+    return draw_reading(frame.copy(), extractor.geometry.floor_to_image, spec.rows, spec.cols,
                         detection.obstacles if detection else (), detection.pose if detection else None)
 
 

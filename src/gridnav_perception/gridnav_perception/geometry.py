@@ -146,6 +146,10 @@ class CameraGeometry:
         self._floor_to_marker = self._marker_inv @ self._floor_h
         self._marker_to_floor = np.linalg.inv(self._floor_to_marker)
         self._radius_limit = radius_limit(self.d)
+        d8 = np.zeros(8)
+        d8[:min(len(self.d), 8)] = self.d[:8]
+        self._d8 = tuple(float(v) for v in d8)
+        self._patch_corners: dict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = {}
         self.corner_residual_px = float(np.max(np.linalg.norm(
             self.project(np.column_stack([cell_corners(spec), np.zeros(4)])) - self.corners, axis=1)))
 
@@ -218,12 +222,16 @@ class CameraGeometry:
     def patch_map(self, x0: float, y0: float, pixels_per_cell: float, size: int) -> np.ndarray:
         """3x3 map from a marker-plane patch's pixel indices to the frame's pixels: exact at the patch's corners
         (through the lens), a homography between them (a cell's patch is too small for the lens to bend it)."""
-        n = size - 1
-        patch = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float64)
-        cells = patch / pixels_per_cell + [x0 + 0.5 / pixels_per_cell, y0 + 0.5 / pixels_per_cell]
-        ray = np.column_stack([cells, np.ones(4)]) @ self._marker_h.T
+        key = (pixels_per_cell, size)
+        if key not in self._patch_corners:
+            n = size - 1
+            patch = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float64)
+            self._patch_corners[key] = (patch.astype(np.float32),
+                                        np.column_stack([(patch + 0.5) / pixels_per_cell, np.ones(4)]))
+        patch, offsets = self._patch_corners[key]
+        ray = (offsets + [x0, y0, 0.0]) @ self._marker_h.T
         image = self._lens_pixels(ray[:, 0] / ray[:, 2], ray[:, 1] / ray[:, 2])
-        return cv2.getPerspectiveTransform(patch.astype(np.float32), image.astype(np.float32)).astype(np.float64)
+        return cv2.getPerspectiveTransform(patch, image.astype(np.float32)).astype(np.float64)
 
     def patch_points(self, patch_map: np.ndarray, x0: float, y0: float, pixels_per_cell: float,
                      uv: np.ndarray) -> np.ndarray:
@@ -235,9 +243,7 @@ class CameraGeometry:
     def _lens_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Normalized ideal coordinates to pixels through the lens (OpenCV's model, as ``cv2.projectPoints``; in
         numpy, as a call into OpenCV costs more than these few points)."""
-        d = np.zeros(8)
-        d[:min(len(self.d), 8)] = self.d[:8]
-        k1, k2, p1, p2, k3, k4, k5, k6 = d
+        k1, k2, p1, p2, k3, k4, k5, k6 = self._d8
         r2 = x * x + y * y
         radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
         xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
@@ -304,3 +310,45 @@ def geometry_for(spec: GridSpec, corners: np.ndarray, info: CameraInfo | None, c
     if info is None or not info.calibrated:
         return FloorHomography(spec, corners)
     return CameraGeometry(spec, corners, info, cell_size_m, marker_height_m)
+
+
+# --------------------------------------------------------------- what a setup gives
+def _quantiles(values: np.ndarray) -> tuple[float, float, float]:
+    return float(np.median(values)), float(np.percentile(values, 95)), float(np.max(values))
+
+
+def expected_error(spec: GridSpec, corners: np.ndarray, info: CameraInfo, cell_size_m: float,
+                   marker_height_m: float, click_px: float = 1.0, height_error_m: float = 0.005,
+                   trials: int = 200, points: int = 300, seed: int = 0) -> dict:
+    """The error (cells) of the robot's centre a setup should give, taking the setup as the truth.
+
+    Points of the marker plate are drawn across the arena and projected through
+    the calibrated camera; they are read back (a) by the calibrated geometry
+    built from corners each clicked ``click_px`` (sd) off and a plate height
+    ``height_error_m`` (sd) off, ``trials`` times, and (b) uncalibrated, by
+    the corners' homography (parallax and lens), and (c) by that homography for
+    points on the floor (the lens alone). Returns medians, p95 and maxima.
+    The lens is taken as calibrated exactly (a good calibration's RMS error is
+    a fraction of a pixel) and the markers as measured exactly (perception
+    measures them to about 0.005 cell on the benchmark's frames).
+    """
+    rng = np.random.default_rng(seed)
+    truth = CameraGeometry(spec, corners, info, cell_size_m, marker_height_m)
+    xy = np.column_stack([rng.uniform(0, spec.cols, points), rng.uniform(0, spec.rows, points)])
+    on_plate = truth.plane_to_image(xy, truth.h)
+    on_floor = truth.plane_to_image(xy, 0.0)
+    errors = []
+    for _ in range(trials):
+        clicked = np.asarray(corners, np.float64).reshape(4, 2) + rng.normal(0.0, click_px, (4, 2))
+        height = max(0.0, marker_height_m + rng.normal(0.0, height_error_m))
+        try:
+            believed = CameraGeometry(spec, clicked, info, cell_size_m, height)
+        except ConfigError:
+            continue
+        errors.append(np.linalg.norm(believed.image_to_plane(on_plate, believed.h) - xy, axis=1))
+    homography = FloorHomography(spec, corners)
+    uncorrected = np.linalg.norm(homography.image_to_floor(on_plate) - xy, axis=1)
+    lens_only = np.linalg.norm(homography.image_to_floor(on_floor) - xy, axis=1)
+    calibrated = np.concatenate(errors) if errors else np.array([math.nan])
+    return {"geometry": truth, "calibrated": _quantiles(calibrated), "uncorrected": _quantiles(uncorrected),
+            "lens_only": _quantiles(lens_only), "points": points, "trials": len(errors)}

@@ -86,6 +86,9 @@ class PerceptionNode(Node):
             f"perception: {self.image_topic} ({cfg.image_width}x{cfg.image_height}, arena corners "
             f"{[round(v, 1) for v in cfg.arena_corners]}) -> {self.pub_state.topic_name} ({spec.rows}x{spec.cols}x"
             f"{spec.bits_per_cell}), {self.pub_pose.topic_name}")
+        # One line on the camera geometry: calibrated (K and D from camera_info_file) or not, and so what is
+        # corrected; the notice is the only word an uncalibrated setup gets.
+        self.get_logger().info(f"perception: {self.extractor.geometry.summary}")
 
     def destroy_node(self):
         self._detach()
@@ -152,6 +155,7 @@ class PerceptionNode(Node):
                   "robot not found": self.not_found, "rejected": self.rejected}
         values.update({f"rejected {kind}": n for kind, n in sorted(self.rejected_by_kind.items())})
         values["debug images"] = self.debug_images
+        values["geometry"] = "calibrated" if self.extractor.calibrated else "uncalibrated"
         if frames == 0:
             level, message = diagnostics.WARN, f"no frames on {self.image_topic}"
         elif rejected == frames:

@@ -37,10 +37,10 @@ import numpy as np
 from geometry_msgs.msg import Pose2D
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String, UInt32
 
-from gridnav_core import composition, diagnostics, image, interfaces as ifc
+from gridnav_core import camera_info, composition, diagnostics, image, interfaces as ifc
 from gridnav_core.gridworld import GridSpec
 from gridnav_core.node import (LogThrottle, ParameterError, declare_parameters, log, publish_diagnostics, require, run,
                                throttled)
@@ -176,6 +176,9 @@ class SimNode(Node):
         # A perception node of this process (a container) takes the frame as an array, not a message.
         self.image_topic = self.pub_image.topic_name
         self._withdraw_frames = composition.offer(self.image_topic)
+        # The sim's own camera's K and D (config/arena.yaml's overhead_camera), as a camera node publishes its file's
+        self.pub_info = self.create_publisher(CameraInfo, ifc.CAMERA_INFO.name, ifc.CAMERA_INFO.pub_qos())
+        self.camera_info = _camera_info(self.renderer)
         self.pub_pose = self.create_publisher(Pose2D, ifc.SIM_POSE.name, ifc.SIM_POSE.pub_qos())
         self.pub_state = self.create_publisher(ifc.SIM_GRID_STATE.msg_type, ifc.SIM_GRID_STATE.name,
                                                ifc.SIM_GRID_STATE.pub_qos())
@@ -310,6 +313,13 @@ class SimNode(Node):
             msg.header.frame_id = "arena_camera"
             image.fill(msg, bgr, "bgr8")
             self.pub_image.publish(msg)
+        if self.pub_info.get_subscription_count():
+            info = self.camera_info
+            header = Image().header
+            header.stamp, header.frame_id = stamp.to_msg(), "arena_camera"
+            self.pub_info.publish(CameraInfo(header=header, height=bgr.shape[0], width=bgr.shape[1],
+                                             distortion_model=info.distortion_model, d=list(info.d), k=list(info.k),
+                                             r=list(info.r), p=list(info.p)))
         theta = math.remainder(pose.heading, 2 * math.pi)   # (-pi, pi], like perception's
         self.pub_pose.publish(Pose2D(x=float(pose.x), y=float(pose.y), theta=float(theta)))
         spec = self.spec
@@ -338,6 +348,14 @@ class SimNode(Node):
         self.input.close()
         if path:
             log(self, f"closed serial port {path}")
+
+
+def _camera_info(renderer) -> camera_info.CameraInfo:
+    """The K and D of the sim's overhead camera; the plan renderer of an arena file without a camera has none."""
+    camera = getattr(renderer, "camera", None)
+    if camera is None:
+        return camera_info.CameraInfo.uncalibrated(renderer.style.width, renderer.style.height)
+    return camera_info.CameraInfo.from_mapping(camera.camera_info(), "the sim's overhead camera")
 
 
 def main(args=None) -> int:
