@@ -24,6 +24,7 @@ from gridnav_perception.extractor import GridExtractor
 from gridnav_core import image as image_codec
 from gridnav_sim.layouts import LayoutSampler
 from gridnav_core.gridworld import GridSpec
+from gridnav_sim.scene import overhead_renderer
 from gridnav_sim.planner import plan
 from gridnav_sim.physical.robot import RobotGeometry
 from gridnav_core import interfaces as ifc
@@ -126,6 +127,12 @@ def test_direct_mode(direct, probe):
     seen = GridExtractor().extract(image_codec.to_bgr(frame))
     assert seen is not None and np.array_equal(seen.state, expected)
     probe.unsubscribe("/camera/image_raw")            # the frames are checked; the rest is about moves
+    # its own camera's K and D go out beside the frames once someone reads them
+    probe.subscribe(ifc.CAMERA_INFO)
+    info = probe.wait_for("/camera/camera_info", timeout=10)
+    own = overhead_renderer(SPEC).camera.camera_info()
+    assert (info.width, info.height, info.distortion_model) == (640, 512, "plumb_bob")
+    assert list(info.k) == own["camera_matrix"]["data"] and list(info.d) == own["distortion_coefficients"]["data"]
     assert probe.wait_for("/move_done").data == 0         # latched baseline
 
     # --- an action moves the robot one cell, animated, then /move_done
