@@ -146,3 +146,9 @@ def test_a_board_held_still_is_one_view_and_bad_input_is_named(pictures, tmp_pat
     assert "only 1 different views" in capsys.readouterr().err
     assert calibrate_lens.main([str(tmp_path / "nothing"), "--board", "9x6", "--square", "0.03"]) == 2
     assert "no such file or folder" in capsys.readouterr().err
+    # the board to print: squares of 22 mm at 300 dpi, found as the board it says it is
+    board = tmp_path / "board.png"
+    assert calibrate_lens.main(["--make-board", str(board), "--board", "9x6", "--square", "0.022"]) == 0
+    printed = cv2.imread(str(board))
+    assert printed.shape[:2] == (9 * 260, 12 * 260)       # 22 mm = 260 dots; a square of white around
+    assert find_board(cv2.resize(printed, (640, 480), interpolation=cv2.INTER_AREA), PATTERN) is not None

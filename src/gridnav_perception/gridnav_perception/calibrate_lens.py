@@ -3,6 +3,7 @@
     python -m gridnav_perception.calibrate_lens SOURCE [SOURCE ...] --board 9x6 --square 0.025
                                                 [--out camera_info.yaml] [--name arena_camera]
                                                 [--k-coefficients 2] [--views 30] [--save-views DIR]
+    python -m gridnav_perception.calibrate_lens --make-board board.png --board 9x6 --square 0.025
 
 SOURCE: pictures (png, jpg, ...), folders of them, video files, or a camera
 (``/dev/video0`` or an index such as ``0``), read until ``--views`` different
@@ -20,6 +21,9 @@ Prints the RMS reprojection error (under 0.5 px is good; above 1 px means a
 blurred or bent board or a wrong ``--board``), K, D and how much of the frame
 the board's corners covered. Exit status: 0 written, 1 too few views of the
 board, 2 bad input.
+
+``--make-board FILE`` writes a board to print instead (a PNG at 300 dots per
+inch: printed at 100% its squares are ``--square`` wide; measure them anyway).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from gridnav_core import camera_info
 
@@ -81,10 +86,25 @@ def _video(capture, label: str, every: int):
         capture.release()
 
 
+def make_board(path: str, pattern: tuple[int, int], square_m: float, dpi: int = 300) -> tuple[int, int]:
+    """Write a printable board of ``pattern`` inner corners, squares ``square_m`` wide at ``dpi``, with a white
+    border a square wide; returns its size in pixels."""
+    square = max(8, int(round(square_m / 0.0254 * dpi)))
+    cols, rows = pattern[0] + 1, pattern[1] + 1
+    board = np.full(((rows + 2) * square, (cols + 2) * square), 255, np.uint8)
+    for r in range(rows):
+        for c in range(cols):
+            if (r + c) % 2 == 0:
+                board[(r + 1) * square:(r + 2) * square, (c + 1) * square:(c + 2) * square] = 0
+    if not cv2.imwrite(path, board):
+        raise ValueError(f"cannot write {path}")
+    return board.shape[1], board.shape[0]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m gridnav_perception.calibrate_lens",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("sources", nargs="+", metavar="SOURCE",
+    parser.add_argument("sources", nargs="*", metavar="SOURCE",
                         help="pictures, folders of pictures, video files, or a camera (/dev/video0, 0)")
     parser.add_argument("--board", required=True, help="inner corners COLSxROWS, e.g. 9x6 for 10 x 7 squares")
     parser.add_argument("--square", required=True, type=float, help="side of one square, metres (e.g. 0.025)")
@@ -95,9 +115,19 @@ def main(argv=None) -> int:
     parser.add_argument("--views", type=int, default=40, help="stop after this many different views (a camera)")
     parser.add_argument("--every", type=int, default=5, help="of a video, look at every N-th frame")
     parser.add_argument("--save-views", metavar="DIR", help="write each kept view here with its corners drawn")
+    parser.add_argument("--make-board", metavar="FILE", help="write a board to print (PNG, 300 dpi) and stop")
     args = parser.parse_args(argv)
     try:
         pattern = parse_board(args.board)
+        if args.make_board:
+            if not args.square > 0:
+                raise ValueError("--square must be positive")
+            w, h = make_board(args.make_board, pattern, args.square)
+            print(f"wrote {args.make_board}: {w}x{h} pixels at 300 dpi ({w / 300 * 25.4:.0f} x {h / 300 * 25.4:.0f} "
+                  f"mm); print it at 100% (no fitting to the page), glue it flat, and measure a square")
+            return 0
+        if not args.sources:
+            raise ValueError("give the pictures, a video or a camera (SOURCE), or --make-board FILE")
         if not args.square > 0 or args.views < MIN_VIEWS or args.every < 1:
             raise ValueError("--square must be positive, --views at least {MIN_VIEWS} and --every at least 1"
                              .format(MIN_VIEWS=MIN_VIEWS))
