@@ -257,3 +257,13 @@ def test_perception_reads_a_webcam_view_given_its_corners():
     obstacles = [(2, 2), (5, 7), (3, 4)]
     detection = extractor.extract(bgr(renderer.render(4.5, 6.5, 0.7, obstacles)))
     assert np.array_equal(detection.state, SPEC.encode((6, 4), obstacles, np.uint8))
+
+
+def test_the_cell_size_is_the_model_files_and_an_arena_file_that_repeats_it_is_refused():
+    assert CELL_M == config.load("gridnav.yaml")["arena"]["cell_size_m"] == 0.25
+    assert "cell_size_m" not in ARENA["arena"]
+    old = {**ARENA, "arena": {**ARENA["arena"], "cell_size_m": 0.3}}   # an arena file of before
+    with pytest.raises(ConfigError, match="arena.cell_size_m in arena.yaml has moved to gridnav.yaml"):
+        SceneRenderer.from_config(SPEC, old)
+    with pytest.raises(ConfigError, match="must be a positive number of metres"):
+        cell_size_m({"arena": {"cell_size_m": 0}})

@@ -93,6 +93,7 @@ def main(argv=None) -> int:
 
     cfg = extractor.config
     print(f"image {args.image}: {frame.shape[1]}x{frame.shape[0]}")
+    print(f"geometry: {extractor.geometry.summary}")
     if detection is None:
         print("robot: NOT FOUND (a marker or the body is missing, or the markers are too far apart); "
               "no state would be published")
