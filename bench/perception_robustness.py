@@ -20,7 +20,9 @@ D, as a lens calibration gives them, and ``marker_height_m`` the plate's
 before the margin search and the pair choice (``robot_search_margin_cells: 0``,
 ``marker_candidates: 1``), so the tables say what each changed; their frame
 times are measured in the same run on the same frames, one after the other
-for each frame (OpenCV on one thread; rendering is not timed). The agent cell
+for each frame (OpenCV on one thread; rendering is not timed), as wall-clock
+time and as the thread's CPU time (which leaves out waiting for a core on a
+shared machine). The agent cell
 is also counted over the frames whose robot stands at least 0.15 cell inside
 its cell (its centre that far from every edge of it).
 
@@ -72,6 +74,7 @@ class Tally:
     position: list = field(default_factory=list)     # cells, frames with a state
     heading: list = field(default_factory=list)      # degrees, frames with a state
     seconds: list = field(default_factory=list)      # extract() time, every frame
+    cpu_seconds: list = field(default_factory=list)  # ... its thread's CPU time (no waiting for a core)
 
     def count(self, what: str) -> int:
         return sum(o == what for o in self.outcomes)
@@ -102,12 +105,14 @@ def angle_error(a: float, b: float) -> float:
 
 def read(tally: Tally, extractor: GridExtractor, frame, spec: GridSpec, repeats: int) -> str:
     bgr = frame.bgr
-    best = math.inf
+    best = best_cpu = math.inf
     for _ in range(repeats):   # the machine is shared: a frame's least disturbed reading is its time
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         detection = extractor.extract(bgr)
+        best_cpu = min(best_cpu, time.thread_time() - start_cpu)
         best = min(best, time.perf_counter() - start)
     tally.seconds.append(best)
+    tally.cpu_seconds.append(best_cpu)
     if detection is None:
         tally.outcomes.append("none")
         return "none"
@@ -272,9 +277,13 @@ def calibrated_section(results: dict, frames: int) -> list[str]:
             f"{inside_rate(t)} | {pct(t.position, 50):.3f} / {pct(t.position, 95):.3f} | "
             f"{pct(t.heading, 50):.1f} / {pct(t.heading, 95):.1f} | {1000 * pct(t.seconds, 95):.2f} |")
     lines += ["", "Uncalibrated (the first table) against calibrated, on the same frames in the same run: frame times "
-              "are comparable within this table only (the machine is shared; the ratio is what to read).", "",
+              "are comparable within this table only (the machine is shared; the ratio is what to read). *Frame "
+              "ms*: wall-clock time of `extract()`, best of the frame's readings, as above; *CPU ms*: the "
+              "thread's CPU time of the same readings (best of them), which leaves out the time the reading "
+              "waited for a core the machine's other work held.", "",
               "| condition | wrong % | agent cell % | agent cell >= 0.15 % | position median | position p95 | "
-              "frame ms median | frame ms p95 | p95 ratio |", "|---|---|---|---|---|---|---|---|---|"]
+              "frame ms median | frame ms p95 | CPU ms median | CPU ms p95 | CPU p95 ratio |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, (tallies, _) in results.items():
         u, c, n = tallies["now"], tallies["calibrated"], frames
         lines.append(
@@ -284,7 +293,9 @@ def calibrated_section(results: dict, frames: int) -> list[str]:
             f"{pct(u.position, 95):.3f} → {pct(c.position, 95):.3f} | "
             f"{1000 * pct(u.seconds, 50):.2f} → {1000 * pct(c.seconds, 50):.2f} | "
             f"{1000 * pct(u.seconds, 95):.2f} → {1000 * pct(c.seconds, 95):.2f} | "
-            f"{pct(c.seconds, 95) / pct(u.seconds, 95):.2f} |")
+            f"{1000 * pct(u.cpu_seconds, 50):.2f} → {1000 * pct(c.cpu_seconds, 50):.2f} | "
+            f"{1000 * pct(u.cpu_seconds, 95):.2f} → {1000 * pct(c.cpu_seconds, 95):.2f} | "
+            f"{pct(c.cpu_seconds, 95) / pct(u.cpu_seconds, 95):.2f} |")
     return lines
 
 
@@ -311,8 +322,8 @@ def geometry_goals(results: dict) -> list[str]:
         c = results[name][0]["calibrated"]
         share = 100 * c.inside_right / c.inside_found if c.inside_found else math.nan
         ok &= share >= 99.0
-        parts.append(f"{name} {share:.1f}% of {c.inside_found} (robot anywhere in its cell: "
-                     f"{100 * c.cell_right / max(c.found, 1):.1f}% of {c.found})")
+        parts.append(f"{name} {share:.1f}% of {c.inside_found} (every frame with a state, the robot anywhere in "
+                     f"its cell: {100 * c.cell_right / max(c.found, 1):.1f}% of {c.found})")
     goals.append(f"- **Agent cell, calibrated** (right in at least 99% of the frames whose robot is at least 0.15 cell "
                  f"inside its cell; the figure for a robot anywhere in its cell beside it): {'; '.join(parts)}: "
                  f"{verdict(ok)}.")
@@ -321,14 +332,16 @@ def geometry_goals(results: dict) -> list[str]:
         wrong = c.found - c.cell_right
         goals.append(f"- **No wrong agent cell under strong barrel distortion, calibrated**: {wrong} of {c.found} "
                      f"frames with a state: {verdict(wrong == 0)}.")
-    parts, ok = [], True
+    parts, wall_ok, cpu_ok = [], True, True
     for name in rows:
         u, c = results[name][0]["now"], results[name][0]["calibrated"]
-        ok &= 1000 * pct(c.seconds, 95) <= 1.5
-        parts.append(f"{name} {1000 * pct(c.seconds, 95):.2f} ms (uncalibrated {1000 * pct(u.seconds, 95):.2f} ms in "
-                     f"the same run)")
+        wall_ok &= 1000 * pct(c.seconds, 95) <= 1.5
+        cpu_ok &= 1000 * pct(c.cpu_seconds, 95) <= 1.5
+        parts.append(f"{name} {1000 * pct(c.seconds, 95):.2f} ms wall, {1000 * pct(c.cpu_seconds, 95):.2f} ms CPU "
+                     f"(uncalibrated {1000 * pct(u.seconds, 95):.2f} and {1000 * pct(u.cpu_seconds, 95):.2f} in the "
+                     f"same run)")
     goals.append(f"- **Frame time, calibrated** (p95 at most 1.5 ms at 640x512, on this shared machine): "
-                 f"{'; '.join(parts)}: {verdict(ok)}.")
+                 f"{'; '.join(parts)}: {verdict(wall_ok)} on the wall clock, {verdict(cpu_ok)} in CPU time.")
     return goals
 
 

@@ -115,6 +115,7 @@ class GridExtractor:
         self.spec = spec or GridSpec.from_config()
         cfg, spec = self.config, self.spec
         self.geometry: FloorHomography | CameraGeometry = _geometry(cfg, spec, camera_info)
+        self._corners = self.geometry if not self.geometry.calibrated else FloorHomography(spec, cfg.corners_array())
         self._obstacle = ColourRange(cfg.obstacle_hue, cfg.obstacle_min_saturation, cfg.obstacle_min_value)
         self._front = ColourRange(cfg.front_marker_hue, cfg.front_marker_min_saturation, cfg.front_marker_min_value)
         self._rear = ColourRange(cfg.rear_marker_hue, cfg.rear_marker_min_saturation, cfg.rear_marker_min_value)
@@ -150,13 +151,12 @@ class GridExtractor:
 
     @property
     def cell_to_image(self) -> np.ndarray:
-        """The four floor corners' homography, cells to pixels (the uncalibrated mapping; tools draw with it)."""
-        return FloorHomography(self.spec, self.config.corners_array()).cell_to_image if self.calibrated \
-            else self.geometry.cell_to_image
+        """The four floor corners' homography, cells to pixels (the uncalibrated mapping)."""
+        return self._corners.cell_to_image
 
     @property
     def image_to_cell(self) -> np.ndarray:
-        return np.linalg.inv(self.cell_to_image)
+        return self._corners.image_to_cell
 
     def extract(self, frame: np.ndarray) -> Detection | None:
         """The state and pose a BGR uint8 frame shows, or ``None`` when the robot is not found."""

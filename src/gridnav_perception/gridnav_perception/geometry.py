@@ -149,7 +149,12 @@ class CameraGeometry:
         d8 = np.zeros(8)
         d8[:min(len(self.d), 8)] = self.d[:8]
         self._d8 = tuple(float(v) for v in d8)
-        self._patch_corners: dict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = {}
+        # the per-frame few points are done in plain Python: numpy's per-call cost is most of the work there
+        self._marker_list = self._marker_h.tolist()
+        self._marker_inv_list = self._marker_inv.tolist()
+        self._fx, self._fy, self._cx, self._cy = (float(self.k[0, 0]), float(self.k[1, 1]), float(self.k[0, 2]),
+                                                  float(self.k[1, 2]))
+        self._patch_corners: dict[tuple[float, int], np.ndarray] = {}
         self.corner_residual_px = float(np.max(np.linalg.norm(
             self.project(np.column_stack([cell_corners(spec), np.zeros(4)])) - self.corners, axis=1)))
 
@@ -222,23 +227,44 @@ class CameraGeometry:
     def patch_map(self, x0: float, y0: float, pixels_per_cell: float, size: int) -> np.ndarray:
         """3x3 map from a marker-plane patch's pixel indices to the frame's pixels: exact at the patch's corners
         (through the lens), a homography between them (a cell's patch is too small for the lens to bend it)."""
+        n = size - 1
         key = (pixels_per_cell, size)
         if key not in self._patch_corners:
-            n = size - 1
-            patch = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float64)
-            self._patch_corners[key] = (patch.astype(np.float32),
-                                        np.column_stack([(patch + 0.5) / pixels_per_cell, np.ones(4)]))
-        patch, offsets = self._patch_corners[key]
-        ray = (offsets + [x0, y0, 0.0]) @ self._marker_h.T
-        image = self._lens_pixels(ray[:, 0] / ray[:, 2], ray[:, 1] / ray[:, 2])
-        return cv2.getPerspectiveTransform(patch, image.astype(np.float32)).astype(np.float64)
+            self._patch_corners[key] = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float32)
+        s = 1.0 / pixels_per_cell
+        image = np.array([self._plate_pixel(x0 + (i + 0.5) * s, y0 + (j + 0.5) * s)
+                          for i, j in ((0, 0), (n, 0), (n, n), (0, n))], np.float32)
+        return cv2.getPerspectiveTransform(self._patch_corners[key], image)
+
+    def _plate_pixel(self, x: float, y: float) -> tuple[float, float]:
+        """A point of the marker's plane (cells) to its pixel, the lens included (as :meth:`_lens_pixels`)."""
+        m = self._marker_list
+        w = m[2][0] * x + m[2][1] * y + m[2][2]
+        xn, yn = (m[0][0] * x + m[0][1] * y + m[0][2]) / w, (m[1][0] * x + m[1][1] * y + m[1][2]) / w
+        k1, k2, p1, p2, k3, k4, k5, k6 = self._d8
+        r2 = xn * xn + yn * yn
+        radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+        xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+        yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+        return self._fx * xd + self._cx, self._fy * yd + self._cy
 
     def patch_points(self, patch_map: np.ndarray, x0: float, y0: float, pixels_per_cell: float,
                      uv: np.ndarray) -> np.ndarray:
         """(N, 2) patch pixel coordinates to cells of the marker's plane: to the frame's pixels by the patch's map,
         then undistorted (``cv2.undistortPoints``) and intersected with the plane."""
-        pts = np.column_stack([np.asarray(uv, np.float64).reshape(-1, 2), np.ones(len(uv))]) @ patch_map.T
-        return self.image_to_plane(pts[:, :2] / pts[:, 2:3], self.h)
+        h = patch_map.tolist()
+        pixels = []
+        for u, v in np.asarray(uv, np.float64).reshape(-1, 2).tolist():
+            w = h[2][0] * u + h[2][1] * v + h[2][2]
+            pixels.append(((h[0][0] * u + h[0][1] * v + h[0][2]) / w, (h[1][0] * u + h[1][1] * v + h[1][2]) / w))
+        normalized = cv2.undistortPoints(np.array(pixels, np.float64).reshape(-1, 1, 2), self.k, self.d,
+                                         criteria=_UNDISTORT_CRITERIA).reshape(-1, 2).tolist()
+        m = self._marker_inv_list
+        out = []
+        for xn, yn in normalized:
+            w = m[2][0] * xn + m[2][1] * yn + m[2][2]
+            out.append(((m[0][0] * xn + m[0][1] * yn + m[0][2]) / w, (m[1][0] * xn + m[1][1] * yn + m[1][2]) / w))
+        return np.array(out)
 
     def _lens_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Normalized ideal coordinates to pixels through the lens (OpenCV's model, as ``cv2.projectPoints``; in
