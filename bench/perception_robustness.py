@@ -13,10 +13,12 @@ cells)``: the sim's own truth (``Arena.state``, ``/sim/grid_state``), the rule
 the tests hold perception to; *wrong* when it differs; *no state* when
 perception finds no robot.
 
-Three perceptions read every frame: today's defaults (``config/perception.yaml``:
+Four perceptions read every frame: today's defaults (``config/perception.yaml``:
 uncalibrated, no camera_info_file), the same calibrated (the camera's K and
 D, as a lens calibration gives them, and ``marker_height_m`` the plate's
-0.10 m: the camera geometry of gridnav_perception.geometry), and the one
+0.10 m: the camera geometry of gridnav_perception.geometry), calibrated with
+the corners clicked and the height measured a little off (``clicked``:
+``CLICK_SD_PX``, ``HEIGHT_SD_M``), and the one
 before the margin search and the pair choice (``robot_search_margin_cells: 0``,
 ``marker_candidates: 1``), so the tables say what each changed; their frame
 times are measured in the same run on the same frames, one after the other
@@ -54,8 +56,9 @@ from gridnav_sim.physical.webcam import CONDITIONS, WebcamScenes
 
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = {"robot_search_margin_cells": 0.0, "marker_candidates": 1}   # perception before this benchmark's issue
-VARIANTS = {"now": {}, "before": BEFORE, "calibrated": {}}
-CALIBRATED = ("calibrated",)      # the variants given the frame's camera_info and plate height
+VARIANTS = {"now": {}, "before": BEFORE, "calibrated": {}, "clicked": {}}
+CALIBRATED = ("calibrated", "clicked")   # the variants given the frame's camera_info
+CLICK_SD_PX, HEIGHT_SD_M = 1.0, 0.005    # "clicked": corners this far off (sd, each coordinate), the height too
 INSIDE_CELLS = 0.15               # "a robot at least 0.15 cell inside its cell" (issue 20's figure)
 
 
@@ -144,26 +147,31 @@ def run(conditions: list[str], frames: int, seed: int, repeats: int = 3) -> dict
         tallies = {v: Tally() for v in VARIANTS}
         new_wrong = 0     # frames wrong now that were not wrong before
         started = time.perf_counter()
+        clicks = np.random.default_rng([seed, list(CONDITIONS).index(name)])   # the "clicked" variant's errors
         for _ in range(frames):
             frame = scenes.draw()
             corners = frame.corners.ravel().tolist()
             info = CameraInfo.from_mapping(frame.camera_info, "the frame's camera")
+            clicked = (frame.corners.ravel() + clicks.normal(0.0, CLICK_SD_PX, 8)).tolist()
+            measured = max(0.0, frame.plate_height_m + clicks.normal(0.0, HEIGHT_SD_M))
             outcome = {}
             for variant, overrides in VARIANTS.items():
                 config = PerceptionConfig.from_yaml(image_width=frame.rgb.shape[1], image_height=frame.rgb.shape[0],
-                                                    arena_corners=corners, marker_height_m=frame.plate_height_m,
-                                                    **overrides)
+                                                    arena_corners=clicked if variant == "clicked" else corners,
+                                                    marker_height_m=measured if variant == "clicked"
+                                                    else frame.plate_height_m, **overrides)
                 extractor = GridExtractor(config, spec, camera_info=info if variant in CALIBRATED else None)
                 outcome[variant] = read(tallies[variant], extractor, frame, spec, repeats)
             new_wrong += outcome["now"] == "wrong" and outcome["before"] != "wrong"
         results[name] = (tallies, new_wrong)
         t = tallies["now"]
-        c = tallies["calibrated"]
+        c, k = tallies["calibrated"], tallies["clicked"]
         print(f"{name:20s} {frames} frames in {time.perf_counter() - started:.0f} s: exact {t.count('exact')}, "
               f"wrong {t.count('wrong')}, no state {t.count('none')} (before: exact {tallies['before'].count('exact')}"
               f", wrong {tallies['before'].count('wrong')}, no state {tallies['before'].count('none')}); "
               f"new wrong {new_wrong}; calibrated: exact {c.count('exact')}, wrong {c.count('wrong')}, no state "
-              f"{c.count('none')}, position p95 {pct(c.position, 95):.3f}", flush=True)
+              f"{c.count('none')}, position p95 {pct(c.position, 95):.3f}; clicked: exact {k.count('exact')}, wrong "
+              f"{k.count('wrong')}, no state {k.count('none')}, position p95 {pct(k.position, 95):.3f}", flush=True)
     return results
 
 
@@ -255,27 +263,33 @@ def inside_rate(t: Tally) -> str:
 
 
 def calibrated_section(results: dict, frames: int) -> list[str]:
-    """The calibrated perception's table, and what calibration changed (issue 20: camera geometry)."""
+    """The calibrated perceptions' tables, and what calibration changed (issue 20: camera geometry)."""
     lines = ["", "## Calibrated: the lens and the marker's height", "",
              "`calibrated`: the same perception given the camera's camera_info (K and D, what "
              "`python -m gridnav_perception.calibrate_lens` gives for a lens; here the renderer's own) and "
              "`marker_height_m: 0.10` (the plate's height): the camera's pose solved from the four corners "
              "(`cv2.solvePnP`), the canonical images sampled through the lens, the markers' centroids undistorted "
              "(`cv2.undistortPoints`) onto the plate's plane and the pose put on the floor under it "
-             "(docs/perception.md, \"Camera geometry\"). Columns as above; *agent cell >= 0.15*: over the frames "
-             "with a state whose robot stands at least 0.15 cell inside its cell (in every condition but robot "
-             "anywhere and robot at the border, all of them: the robot is placed 0.2-0.8 of its cell).", "",
-             "| condition | exact % | wrong % | no state % | obstacle FP % | obstacle FN % | agent cell % | "
-             "agent cell >= 0.15 % | position median / p95 | heading median / p95 | frame ms p95 |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, (tallies, _) in results.items():
-        t, n = tallies["calibrated"], frames
-        found = max(t.found, 1)
-        lines.append(
-            f"| {name} | {rate(t.count('exact'), n)} | {rate(t.count('wrong'), n)} | {rate(t.count('none'), n)} | "
-            f"{100 * t.fp_frames / found:.1f} | {100 * t.fn_frames / found:.1f} | {100 * t.cell_right / found:.1f} | "
-            f"{inside_rate(t)} | {pct(t.position, 50):.3f} / {pct(t.position, 95):.3f} | "
-            f"{pct(t.heading, 50):.1f} / {pct(t.heading, 95):.1f} | {1000 * pct(t.seconds, 95):.2f} |")
+             "(docs/perception.md, \"Camera geometry\"). `clicked`: the same, with the corners as a user clicks "
+             f"them, each coordinate off by a normal error of {CLICK_SD_PX:g} px sd, and the plate's height measured "
+             f"{1000 * HEIGHT_SD_M:g} mm (sd) off, drawn anew for every frame. Columns as above; *agent cell >= "
+             "0.15*: over the frames with a state whose robot stands at least 0.15 cell inside its cell (in every "
+             "condition but robot anywhere and robot at the border that is all of them: the robot is placed 0.2-0.8 "
+             "of its cell)."]
+    for variant in CALIBRATED:
+        lines += ["", f"`{variant}`:", "",
+                  "| condition | exact % | wrong % | no state % | obstacle FP % | obstacle FN % | agent cell % | "
+                  "agent cell >= 0.15 % | position median / p95 | heading median / p95 | frame ms p95 |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, (tallies, _) in results.items():
+            t, n = tallies[variant], frames
+            found = max(t.found, 1)
+            lines.append(
+                f"| {name} | {rate(t.count('exact'), n)} | {rate(t.count('wrong'), n)} | {rate(t.count('none'), n)} | "
+                f"{100 * t.fp_frames / found:.1f} | {100 * t.fn_frames / found:.1f} | "
+                f"{100 * t.cell_right / found:.1f} | {inside_rate(t)} | {pct(t.position, 50):.3f} / "
+                f"{pct(t.position, 95):.3f} | {pct(t.heading, 50):.1f} / {pct(t.heading, 95):.1f} | "
+                f"{1000 * pct(t.seconds, 95):.2f} |")
     lines += ["", "Uncalibrated (the first table) against calibrated, on the same frames in the same run: frame times "
               "are comparable within this table only (the machine is shared; the ratio is what to read). *Frame "
               "ms*: wall-clock time of `extract()`, best of the frame's readings, as above; *CPU ms*: the "
@@ -300,7 +314,7 @@ def calibrated_section(results: dict, frames: int) -> list[str]:
 
 
 def geometry_goals(results: dict) -> list[str]:
-    """Issue 20's figures, on the calibrated perception's tilt and barrel rows (met: the point estimate)."""
+    """Issue 20's figures, on the calibrated perceptions' tilt and barrel rows (met: the point estimate)."""
     goals = []
     rows = [name for name in ("tilt", "barrel") if name in results]
     if not rows:
@@ -309,29 +323,30 @@ def geometry_goals(results: dict) -> list[str]:
     def verdict(ok: bool) -> str:
         return "**met**" if ok else "**not met**"
 
-    parts, ok = [], True
-    for name in rows:
-        c = results[name][0]["calibrated"]
-        median, p95 = pct(c.position, 50), pct(c.position, 95)
-        ok &= median <= 0.03 and p95 <= 0.06
-        parts.append(f"{name} {median:.3f} / {p95:.3f}")
-    goals.append(f"- **Position, calibrated** (tilt and barrel: median at most 0.03 cell, p95 at most 0.06): "
-                 f"{'; '.join(parts)}: {verdict(ok)}.")
-    parts, ok = [], True
-    for name in rows + [n for n in ("robot anywhere",) if n in results]:
-        c = results[name][0]["calibrated"]
-        share = 100 * c.inside_right / c.inside_found if c.inside_found else math.nan
-        ok &= share >= 99.0
-        parts.append(f"{name} {share:.1f}% of {c.inside_found} (every frame with a state, the robot anywhere in "
-                     f"its cell: {100 * c.cell_right / max(c.found, 1):.1f}% of {c.found})")
-    goals.append(f"- **Agent cell, calibrated** (right in at least 99% of the frames whose robot is at least 0.15 cell "
-                 f"inside its cell; the figure for a robot anywhere in its cell beside it): {'; '.join(parts)}: "
-                 f"{verdict(ok)}.")
-    if "barrel" in results:
-        c = results["barrel"][0]["calibrated"]
-        wrong = c.found - c.cell_right
-        goals.append(f"- **No wrong agent cell under strong barrel distortion, calibrated**: {wrong} of {c.found} "
-                     f"frames with a state: {verdict(wrong == 0)}.")
+    for variant in CALIBRATED:
+        parts, ok = [], True
+        for name in rows:
+            c = results[name][0][variant]
+            median, p95 = pct(c.position, 50), pct(c.position, 95)
+            ok &= median <= 0.03 and p95 <= 0.06
+            parts.append(f"{name} {median:.3f} / {p95:.3f}")
+        goals.append(f"- **Position, `{variant}`** (tilt and barrel: median at most 0.03 cell, p95 at most 0.06): "
+                     f"{'; '.join(parts)}: {verdict(ok)}.")
+        parts, ok = [], True
+        for name in rows + [n for n in ("robot anywhere",) if n in results]:
+            c = results[name][0][variant]
+            share = 100 * c.inside_right / c.inside_found if c.inside_found else math.nan
+            ok &= share >= 99.0
+            parts.append(f"{name} {share:.1f}% of {c.inside_found} (every frame with a state, the robot anywhere "
+                         f"in its cell: {100 * c.cell_right / max(c.found, 1):.1f}% of {c.found})")
+        goals.append(f"- **Agent cell, `{variant}`** (right in at least 99% of the frames whose robot is at least "
+                     f"0.15 cell inside its cell; the figure for a robot anywhere in its cell beside it): "
+                     f"{'; '.join(parts)}: {verdict(ok)}.")
+        if "barrel" in results:
+            c = results["barrel"][0][variant]
+            wrong = c.found - c.cell_right
+            goals.append(f"- **No wrong agent cell under strong barrel distortion, `{variant}`**: {wrong} of "
+                         f"{c.found} frames with a state: {verdict(wrong == 0)}.")
     parts, wall_ok, cpu_ok = [], True, True
     for name in rows:
         u, c = results[name][0]["now"], results[name][0]["calibrated"]
