@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/loop_latency.py [--samples 300] [--sizes 640x512 320x256]
         [--modes separate composed]
+    .venv/bin/python bench/loop_latency.py --console [--rounds 4]   (with and without the lab console, interleaved)
 
 The real perception, agent and Firebird bridge run; this script is the camera and the
 robot. It publishes /camera/image_raw at 30 Hz and holds the slave end of a
@@ -13,6 +14,13 @@ sent to the moment the move's first motor byte is read from the pseudo-terminal.
 *separate*: perception and the agent are processes of their own; *composed*: they are
 nodes of this process, in the camera's executor (what the container runs). Writes
 docs/bench/loop_latency.md. Goal (issue 12): p95 at most 15 ms at 640x512.
+
+``--console``: each size and mode runs ``--rounds`` times each without the lab console, with it
+and a headless Chromium holding its page (the console reads, scales and encodes every camera
+frame and the browser draws it), and with it and a page but no camera (``camera_width:=0``),
+one after the other in turns, and the samples of each are pooled; writes
+docs/bench/loop_latency_console.md. Goal (issue 25):
+p95 at most 1 ms more with the console. Needs Chromium and Selenium (``make test-console``).
 """
 
 from __future__ import annotations
@@ -150,7 +158,45 @@ class BenchCamera:
             self.pub.publish(msg)
 
 
-def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool) -> dict:
+class ConsolePage:
+    """The lab console's node and a headless Chromium on its page, for as long as a run lasts."""
+
+    def __init__(self, env: dict, log: Path, camera: bool = True):
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test_console"))
+        from console_session import URL_LINE, chromium
+
+        self.process = supervise.Process([supervise.find_executable("console"), "--ros-args", "-p", "port:=-1",
+                                          *([] if camera else ["-p", "camera_width:=0"])], env=env, log_path=log)
+        deadline = time.monotonic() + 60
+        while not (match := URL_LINE.search(self.process.output())):
+            if time.monotonic() > deadline or not self.process.alive():
+                raise SystemExit(f"loop_latency: the console did not start:\n{self.process.output()[-2000:]}")
+            time.sleep(0.05)
+        self.profile = tempfile.mkdtemp(prefix="gridnav-chromium-")
+        self.driver = chromium(Path(self.profile))
+        self.driver.get(match.group(1))
+        deadline = time.monotonic() + 60   # the page connected (and drawing frames) before the samples count
+        while not (self.frames() >= 5 if camera else self.driver.execute_script("return window.gridnavConsole.connected")):
+            if time.monotonic() > deadline:
+                raise SystemExit("loop_latency: the console's page did not connect (or draw a frame) within 60 s")
+            time.sleep(0.1)
+
+    def frames(self) -> int:
+        return int(self.driver.execute_script("return window.gridnavConsole.frames"))
+
+    def close(self) -> None:
+        self.driver.quit()
+        self.process.interrupt()
+        self.process.stop(10.0)
+        self.process.finish_output()
+
+
+def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed: bool,
+        console: str | None = None) -> dict:
+    """One run; ``console``: None (no console), "camera" (the console and a page showing the camera) or
+    "no camera" (the console with camera_width 0: the page shows everything but the camera)."""
     width, height = size
     spec = GridSpec.from_config()
     renderer = ArenaRenderer(spec, RenderStyle.from_config(width=width, height=height))
@@ -168,7 +214,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
     mode = "composed" if composed else "separate"
     logdir = os.environ.get("LOOP_LATENCY_LOGS")   # a folder to keep the nodes' output in, for diagnosis
     logs = {name: (Path(logdir) if logdir else Path(tempfile.mkdtemp())) / f"{name}-{width}x{height}-{mode}.log"
-            for name in ("perception", "agent", "firebird_bridge")}
+            for name in ("perception", "agent", "firebird_bridge", "console")}
     perception_params = {"image_width": width, "image_height": height,
                          "arena_corners": [0.0, 0.0, float(width), 0.0, float(width), float(height), 0.0, float(height)]}
     agent_params = {"policy": str(policy)}
@@ -202,6 +248,7 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
         executor.add_node(n)
 
     spinner = spin_in_background(executor, ctx, period=0.01)
+    page = ConsolePage(env, logs["console"], camera=console == "camera") if console else None
     deadline = time.perf_counter() + 60 + samples * 1.0
     try:
         while time.perf_counter() < deadline:
@@ -210,6 +257,9 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
                     break
             time.sleep(0.05)
     finally:
+        shown = page.frames() if page is not None else None
+        if page is not None:
+            page.close()
         for p in procs:
             p.interrupt()
         for p in procs:
@@ -231,7 +281,8 @@ def run(size: tuple[int, int], samples: int, policy: Path, domain: int, composed
                          "allowed; the agent stopped acting (is its policy or tracker waiting on something?)")
     ms = np.array(latencies[5:]) * 1e3   # the first few include discovery and warm-up
     hop_ms = np.median(np.array(hops[5:]) * 1e3, axis=0)
-    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late,
+    return {"size": f"{width}x{height}", "mode": mode, "samples": len(ms), "late": camera.late, "ms": ms.tolist(),
+            "console": console, "frames_shown": shown,
             "hops": hop_ms.tolist(), "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
             "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
@@ -256,7 +307,14 @@ def main() -> int:
                              "memory); writes docs/bench/loop_latency_profile.md instead. 'builtin': Fast DDS's own "
                              "transports on every interface, as before gridnav's localhost profile "
                              "(docs/bench/loop_latency_builtin.md)")
+    parser.add_argument("--console", action="store_true",
+                        help="with and without the lab console and a page in Chromium, interleaved "
+                             "(docs/bench/loop_latency_console.md)")
+    parser.add_argument("--rounds", type=int, default=4, help="with --console: runs of each, taken in turns")
+    parser.add_argument("--raw-json", metavar="FILE", help=argparse.SUPPRESS)   # bench/transport_profiles.py's chunks
     args = parser.parse_args()
+    if args.console:
+        return console_comparison(args)
     with tempfile.TemporaryDirectory() as tmp:
         if args.fastdds_profile == "builtin":   # a default profile that changes nothing: Fast DDS's own transports
             builtin = Path(tmp) / "builtin.xml"
@@ -275,6 +333,9 @@ def main() -> int:
                 print(f"{res['size']} {res['mode']}: {res['samples']} samples, median {res['median']:.1f} ms, "
                       f"p95 {res['p95']:.1f} ms, p99 {res['p99']:.1f} ms, max {res['max']:.1f} ms ({res['late']} arena resets); median hops "
                       + " / ".join(f"{h:.1f}" for h in res["hops"]) + " ms", flush=True)
+    if args.raw_json:   # one chunk of an interleaved comparison: the samples, no document
+        Path(args.raw_json).write_text(json.dumps(results))
+        return 0
     modes = " ".join(args.modes)
     profile = f" --fastdds-profile {args.fastdds_profile}" if args.fastdds_profile else ""
     builtin = args.fastdds_profile == "builtin"
@@ -314,6 +375,67 @@ def main() -> int:
     fragment.write("loop_latency_builtin.md" if builtin else "loop_latency_profile.md" if profile
                    else "loop_latency.md", lines)
     return 0
+
+
+GOAL_CONSOLE_MS = 1.0
+
+
+CONDITIONS = (None, "camera", "no camera")
+
+
+def console_comparison(args) -> int:
+    """Each size and mode without the console, with it and a page showing the camera, and with it and a page
+    without the camera: ``--rounds`` runs of each, in turns, samples pooled."""
+    per_run = max(20, args.samples // args.rounds)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = make_policy(Path(tmp))
+        domain = supervise.claim_domain().domain
+        for size in args.sizes:
+            w, h = (int(x) for x in size.split("x"))
+            for mode in args.modes:
+                pooled = {c: [] for c in CONDITIONS}
+                shown = []
+                for r in range(args.rounds):
+                    for condition in CONDITIONS:
+                        res = run((w, h), per_run, policy, domain, composed=mode == "composed", console=condition)
+                        pooled[condition] += res["ms"]
+                        if condition == "camera":
+                            shown.append(res["frames_shown"])
+                        print(f"{size} {mode} round {r + 1}, {name(condition)}: {res['samples']} samples, "
+                              f"p95 {res['p95']:.1f} ms", flush=True)
+                stats = {c: (np.median(v), np.percentile(v, 95), np.max(v), len(v)) for c, v in pooled.items()}
+                rows.append((size, mode, stats, shown))
+    lines = ["# Loop latency with and without the lab console", "",
+             f"Command: `.venv/bin/python bench/loop_latency.py --console --rounds {args.rounds} --samples "
+             f"{args.samples} --sizes {' '.join(args.sizes)} --modes {' '.join(args.modes)}`  ",
+             fragment.machine("Fast DDS (rmw_fastrtps_cpp)", "headless Chromium (Debian) through Selenium"), "",
+             "The loop of loop_latency.md (camera at 30 Hz, perception, agent, Firebird bridge; frame to first motor "
+             f"byte), in turns without the console, with it and a page showing the camera, and with it and a page "
+             f"without the camera (`camera_width:=0`): {args.rounds} runs of each of {per_run} samples (the first 5 "
+             "of each run dropped), pooled. With the camera, the console node reads every camera frame (a second "
+             "reader of 1 MB frames), scales it to 480 pixels wide, encodes it as JPEG and sends it to a headless "
+             "Chromium that holds the page and draws it; without, it reads only the small topics. All on the same "
+             "2 cores as the loop.", "",
+             "| frame size | mode | console | samples | median | p95 | max | page frames drawn |",
+             "|---|---|---|---|---|---|---|---|"]
+    verdicts = []
+    for size, mode, stats, shown in rows:
+        for condition in CONDITIONS:
+            med, p95, mx, n = stats[condition]
+            lines.append(f"| {size} | {mode} | {name(condition)} | {n} | {med:.1f} ms | {p95:.1f} ms | {mx:.1f} ms | "
+                         f"{sum(shown) if condition == 'camera' else ''} |")
+        for condition in CONDITIONS[1:]:
+            more = stats[condition][1] - stats[None][1]
+            verdicts.append(f"- {size}, {mode}, {name(condition)}: p95 {more:+.1f} ms against without: "
+                            f"{'met' if more <= GOAL_CONSOLE_MS else 'NOT met'}.")
+    lines += ["", f"Goal: p95 at most {GOAL_CONSOLE_MS:g} ms more with the console.", *verdicts]
+    fragment.write("loop_latency_console.md", lines)
+    return 0
+
+
+def name(condition: str | None) -> str:
+    return "without" if condition is None else f"with, {condition}"
 
 
 if __name__ == "__main__":

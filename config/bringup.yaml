@@ -3,18 +3,24 @@
 #   ros2 run gridnav_bringup bringup [--episodes N] [--world grid|physical]
 #        [--mode serial|direct] [--policy PATH] [--time-scale K] [--domain-id D]
 #        [--namespace /robot1] [--record DIR] [--foxglove [PORT]]
+#        [--console [PORT] [--console-bind ADDRESS]]
 #        [--camera SOURCE --port /dev/ttyUSB0]
 #
 #   --record DIR        enables `recorder` below: the session as a rosbag2 bag
 #                       (MCAP) in the new folder DIR; started first, stopped last
 #   --foxglove [PORT]   enables `viz`: RViz topics and a Foxglove WebSocket
 #                       server on PORT (default: config/viz.yaml's, 8765)
+#   --console [PORT]    enables `console`: the lab console, a page in a browser
+#                       on PORT (default: config/console.yaml's, 8766) that
+#                       shows the graph and stops it; its URL, with the token,
+#                       is printed at start. --console-bind ADDRESS: where it
+#                       listens (default 127.0.0.1, docs/security.md)
 #   --camera SOURCE --port PORT   the real robot: `camera` on SOURCE (a V4L2
 #                       device, a video file or a stream URL) in the sim's
 #                       place, the bridge on the robot's serial port PORT; the
 #                       episodes come from the agent (/agent/episode)
 #
-# Options on the command line win over this file. These three and --compose
+# Options on the command line win over this file. These four and --compose
 # are modes, each declared in gridnav_bringup/modes.py. See docs/bringup.md.
 
 # ROS_DOMAIN_ID of every process; null: the environment's (else 0).
@@ -29,11 +35,15 @@ startup_timeout: 30.0
 shutdown_timeout: 10.0
 # The bridge's heartbeat (nodes with `heartbeat: true`): it writes a byte to a pipe of
 # bringup's every heartbeat_period seconds from its executor. After heartbeat_timeout
-# seconds without one (a frozen or hung bridge; a dead one is seen at once), bringup
-# sends the stop byte to the robot itself, reports the episode aborted, kills the
-# bridge and stops the graph (exit 1). Wall-clock seconds, not time-scaled.
+# seconds without one while the bridge is stopped (SIGSTOP: state T), or
+# heartbeat_hang_timeout seconds while it runs but does not beat (a hang in a callback;
+# a loaded machine alone can keep a healthy process off the CPU for a few tenths of a
+# second), bringup sends the stop byte to the robot itself, reports the episode aborted,
+# kills the bridge and stops the graph (exit 1). A dead bridge is seen at once.
+# Wall-clock seconds, not time-scaled.
 heartbeat_period: 0.05
 heartbeat_timeout: 0.3
+heartbeat_hang_timeout: 1.0
 
 # Started in this order, each with the parameters below (written to a
 # temporary ROS parameter file, passed with --ros-args --params-file).
@@ -44,7 +54,9 @@ heartbeat_timeout: 0.3
 # divided by --time-scale, with their defaults read from the node's own
 # parameter file, defaults_file), ros_args (false: a tool, not a node; no
 # parameter file), pause_service and record_first (see the agent), heartbeat (see
-# the bridge).
+# the bridge), lifecycle (true: a managed node named as the entry; bringup starts it with
+# autostart false, configures it once every node is started, then activates every one,
+# and deactivates it before the shutdown's SIGINT; a failed transition stops the graph).
 # Placeholders: "{policy}" (the policy file), "{serial_port}" (the sim's
 # pseudo-terminal, or --port), "{camera}" (--camera's SOURCE), "{record_dir}"
 # (--record's DIR). On shutdown everything but the sim and the recorder stops
@@ -65,6 +77,7 @@ nodes:
   - name: camera            # --camera SOURCE (the sim is not started then)
     executable: camera
     enabled: false
+    lifecycle: true         # a managed node: see lifecycle above
     parameters:
       source: "{camera}"
   - name: perception
@@ -83,10 +96,14 @@ nodes:
     executable: firebird_bridge
     modes: [serial]
     heartbeat: true         # watched by bringup: see heartbeat_timeout
+    lifecycle: true         # a managed node: see lifecycle above
     parameters:
       port: "{serial_port}" # the sim's pseudo-terminal, or --port
     time_scaled: [turn_time_per_45deg, drive_time_per_cell, pause_after_turn, min_turn_time]
     defaults_file: firebird.yaml
   - name: viz               # --foxglove [PORT]
     executable: viz
+    enabled: false
+  - name: console           # --console [PORT] [--console-bind ADDRESS]
+    executable: console
     enabled: false

@@ -3,9 +3,10 @@
 # Defaults fit the renderer's frames (gridnav_sim.render, config/gridnav.yaml
 # "render"): 640x512 pixels, the arena filling the frame. For a real camera,
 # set image_width/height and arena_corners from one picture of the arena and
-# check the thresholds with `python -m gridnav_perception.calibrate`
-# (docs/perception.md). The grid's size (8x10) is not repeated here: it comes
-# from config/gridnav.yaml.
+# check the thresholds with `python -m gridnav_perception.calibrate`, which
+# also estimates the colour thresholds from a picture of a known layout
+# (--robot, --obstacles, --write; docs/perception.md). The grid's size (8x10)
+# is not repeated here: it comes from config/gridnav.yaml.
 #
 # Hues are OpenCV's: 0..179, i.e. degrees / 2 (red 0, green 60, blue 120).
 # Saturation and value are 0..255.
@@ -64,7 +65,9 @@
     # to check the body is there and to ignore the floor it hides.
     body_radius_cells: 0.38
     # A pixel is body-dark when its value is at most this fraction of the
-    # arena's mean value (relative, so it follows lighting changes).
+    # floor's brightness beside the robot (the 90th percentile of the pose
+    # patch outside the body: relative and local, so it follows the light, a
+    # gradient or a glare spot on the robot and the floor around it).
     body_max_value_ratio: 0.65
     # Fraction (0..1) of the body disc (markers included in the disc, so at
     # most about 0.7) that must be dark for the robot to count as found.
@@ -111,3 +114,14 @@
     # Seconds between two /diagnostics reports (frames per second, frames
     # rejected by kind, robot not found); 0 = none.
     diagnostics_period_s: 1.0
+    # --- colour margins (diagnostics) --------------------------------------
+    # A colour pixel this close (HSV units: hue, saturation, value; the body:
+    # value) to one of its class's thresholds counts as near it. Perception
+    # checks the newest frame with a state once per diagnostics report.
+    colour_margin_distance: 10.0
+    # /diagnostics warns (with the colour, the share and the threshold) when
+    # more than this share (0..1) of a class's pixels (obstacle green, the red
+    # and the blue marker, the robot's body) lie near a threshold: the light
+    # has drifted towards it, or the thresholds were never set for this
+    # camera. Calibrate again (docs/perception.md). 1: never warns.
+    colour_margin_share: 0.10

@@ -168,6 +168,9 @@ def test_the_real_robot_graph_drives_the_serial_port_and_counts_the_agents_episo
     assert "[bringup] 2 episodes: 2 success, 0 collision, 0 timeout" in text
     assert re.search(r"\[viz\] .*Foxglove at ws://127.0.0.1:\d+", text)
     assert "exit statuses: camera 0, perception 0, agent 0, firebird_bridge 0, viz 0" in text
+    # Both drivers are managed nodes: configured, then activated by bringup, and deactivated on the way out.
+    assert "[bringup] configured, then activated: camera, firebird_bridge" in text
+    assert re.search(r"\[firebird_bridge\].*deactivated: stop sent", text)
 
 
 def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, domain_id):
@@ -175,6 +178,8 @@ def test_the_real_robot_graph_composed_drives_the_serial_port(policy, tmp_path, 
     video, _, text, commands = drive_real_robot_graph(policy, tmp_path, domain_id, "--compose")
     assert re.search(r"started camera \(pid \d+\): container camera perception agent ", text)
     assert re.search(rf"camera\.source:={re.escape(str(video))}", text)
+    assert "camera.autostart:=False" in text   # the lifecycle camera in the container, driven by bringup
+    assert "[bringup] configured, then activated: camera, firebird_bridge" in text
     assert not re.search(r"started (perception|agent) ", text)
     moves = re.findall(r"\[firebird_bridge\].*move (\d+): action (\d)", text)
     assert len(moves) >= 2 and commands[-1] == "stop", (moves, commands)
@@ -243,8 +248,10 @@ def test_a_recorded_session_replays_into_perception_and_the_agent(policy, tmp_pa
     assert len(moves) >= 4 and [n for n, _ in moves] == list(range(1, len(moves) + 1))
     assert actions == [a for _, a in moves]       # every action the agent sent, which the bridge played
     # Each move finished is counted on /move_done; a move under way when bringup stopped the graph
-    # is not (the bridge's last status then says "moving").
-    cut_short = recorded["/firebird/status"][-1][1].data == "moving"
+    # is not (the bridge's last status then says "moving", or "moving" then "inactive": bringup
+    # deactivates the bridge, which drops the move, before its SIGINT).
+    statuses = [m.data for _, m in recorded["/firebird/status"]]
+    cut_short = statuses[-1] == "moving" or statuses[-2:] == ["moving", "inactive"]
     assert [m.data for _, m in recorded["/move_done"]] == list(range(len(moves) + 1 - cut_short))
     sim_episodes = [(int(n), o, int(k)) for n, o, k in re.findall(r"\[sim\].*episode (\d+): (\w+) after (\d+) moves",
                                                                   text)]

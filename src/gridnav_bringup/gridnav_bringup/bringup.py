@@ -45,8 +45,10 @@ from pathlib import Path
 import yaml
 
 from gridnav_core import config, interfaces as ifc
+from gridnav_core.managed import FAILED_LINE, WAITING_LINE
 from gridnav_core.node import new_context, watch_lifeline
 
+from . import lifecycle
 from . import modes
 from . import safety
 from . import supervise
@@ -54,11 +56,12 @@ from .modes import RECORDER, SIM, BringupError
 
 BRINGUP_FILE = "bringup.yaml"
 BRIDGE = "firebird_bridge"   # the node that holds the robot's serial port
+DEACTIVATE_TIMEOUT = 3.0     # s a managed node gets to answer its deactivate on the way down
 PORT_LINE = re.compile(r"serial port: (\S+)")
 # What a recorder prints for each topic it subscribes to: ros2_lite, rosbag2.
 RECORDING_LINE = re.compile(r"\brecording (/\S+) \(|Subscribed to topic '(/[^']+)'")
 ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes", "enabled", "time_scaled",
-              "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat"}
+              "defaults_file", "ros_args", "pause_service", "record_first", "heartbeat", "lifecycle"}
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
               "  then start bringup in the folder that holds runs/, or pass --policy PATH")
@@ -182,11 +185,12 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
                 "shutdown_timeout": float(data.get("shutdown_timeout", 10.0)),
                 "heartbeat_period": float(data.get("heartbeat_period", 0.05)),
                 "heartbeat_timeout": float(data.get("heartbeat_timeout", 0.3)),
+                "heartbeat_hang_timeout": float(data.get("heartbeat_hang_timeout", 1.0)),
                 "domain_id": args.domain_id if args.domain_id is not None else data.get("domain_id")}
-    beat, timeout = settings["heartbeat_period"], settings["heartbeat_timeout"]
-    if not (0 < beat < timeout):
+    beat, timeout, hang = (settings[k] for k in ("heartbeat_period", "heartbeat_timeout", "heartbeat_hang_timeout"))
+    if not (0 < beat < timeout <= hang):
         raise BringupError(f"{path}: heartbeat_period ({beat:g} s) must be positive and shorter than "
-                           f"heartbeat_timeout ({timeout:g} s)")
+                           f"heartbeat_timeout ({timeout:g} s), and that at most heartbeat_hang_timeout ({hang:g} s)")
     chosen = [e for e in entries if e.get("enabled", True) and mode in e.get("modes", (mode,))]
     values = dict.fromkeys(given.fillers)   # a placeholder no given mode fills: None
     for fill, value in given.fills:
@@ -227,8 +231,13 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
                          else [str(a) for a in e["command"]]) + arguments
         except supervise.SuperviseError as exc:
             raise BringupError(str(exc)) from None
+    managed = {e["name"] for e in chosen if e.get("lifecycle")}
+    for name in managed:   # bringup drives their transitions (docs/bringup.md, "Managed nodes")
+        next(e for e in chosen if e["name"] == name)["parameters"]["autostart"] = False
     for reshape in given.reshapes:   # --compose
         chosen = reshape(chosen, path)
+    for e in chosen:   # the managed nodes each process holds (a container: its sections')
+        e["managed"] = [n for n in e.get("sections", {e["name"]: None}) if n in managed]
     return chosen, settings
 
 
@@ -257,6 +266,10 @@ class Child:
         self.port: str | None = None
         self.port_seen = threading.Event()
         self.recorded: set[str] = set()   # a recorder's topics, from its output
+        self.managed: list[str] = list(spec.get("managed", []))   # its lifecycle nodes, driven by bringup
+        self.refusals: dict[tuple[str, str], str] = {}   # (node, transition) -> the reason it logged
+        self.waiting: dict[str, str] = {}                # node -> the device it waits for, once configured
+        self.said = threading.Condition()
         self._out, self._lock, self._prefix = out, lock, f"[{self.name}]".ljust(width + 3)
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
         ros_args = ["--ros-args", "--params-file", str(params_file), *ns] if params_file is not None else []
@@ -275,6 +288,14 @@ class Child:
             match = RECORDING_LINE.search(line)
             if match:
                 self.recorded.add(match.group(1) or match.group(2))
+        if self.managed:
+            failed, waiting = FAILED_LINE.search(line.rstrip("\n")), WAITING_LINE.search(line.rstrip("\n"))
+            with self.said:
+                if failed and failed.group("node") in self.managed:
+                    self.refusals[(failed.group("node"), failed.group("transition"))] = failed.group("reason")
+                if waiting and waiting.group("node") in self.managed:
+                    self.waiting[waiting.group("node")] = waiting.group("what")
+                self.said.notify_all()
         with self._lock:
             self._out.write(self._prefix + line)
             self._out.flush()
@@ -292,6 +313,14 @@ class Child:
 
     def interrupt(self) -> None:
         self.process.interrupt()
+
+    def reason(self, node: str, transition: str, timeout: float) -> str | None:
+        """The reason ``node`` logged for refusing ``transition``, waited for up to ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        with self.said:
+            while (node, transition) not in self.refusals and time.monotonic() < deadline:
+                self.said.wait(max(deadline - time.monotonic(), 0.0))
+            return self.refusals.get((node, transition))
 
     def finish_output(self) -> None:
         if self.heartbeat is not None:
@@ -318,6 +347,8 @@ class Bringup:
         self._key_pressed = None   # a guard condition of bringup's node: the stop key was pressed
         self._child_gone = None    # another: a child's output ended (it exited)
         self._estop_client = None
+        self._lifecycle_clients: dict = {}   # node -> its ChangeState client, made before the first transition
+        self._activated: list[tuple[Child, str]] = []   # the managed nodes bringup activated, in order
 
     def say(self, text: str) -> None:
         with self.lock:
@@ -395,8 +426,8 @@ class Bringup:
             self.children.append(child)
             if spec.get("heartbeat"):
                 child.heartbeat = supervise.HeartbeatWatch(
-                    child.process, settings["heartbeat_timeout"],
-                    lambda gap, child=child: self._on_stall(child, gap))
+                    child.process, settings["heartbeat_timeout"], lambda gap, child=child: self._on_stall(child, gap),
+                    hang_timeout=settings["heartbeat_hang_timeout"])
             shown = " ".join(f"{k}:={v}" for k, v in params.items())
             program = " ".join([Path(spec["argv"][0]).name, *spec["argv"][1:]]) if "sections" in spec \
                 else Path(spec["argv"][0]).name   # a container: which nodes it holds
@@ -409,6 +440,8 @@ class Bringup:
                 if not self._pause(spec, True, settings["startup_timeout"]):
                     return
                 held.append(spec)
+        if not self._bring_up_managed(settings["startup_timeout"]):
+            return
         for spec in held:
             recording = any(c.name == RECORDER for c in self.children)
             if recording and not self._wait_for_recording(spec, settings["startup_timeout"]):
@@ -420,6 +453,58 @@ class Bringup:
                 return
             self.say(f"{RECORDER} records {', '.join(self._record_first(spec))}: {spec['name']} goes on" if recording
                      else f"{spec['name']} goes on: its episodes are heard here")
+
+    # ------------------------------------------------------------- managed nodes
+    def _change_state(self, child: Child, node: str, transition: str, timeout: float) -> str | None:
+        """Ask ``node`` (in ``child``) for ``transition``; None once made, else what went wrong, in words."""
+        starting = transition in ("configure", "activate")
+
+        def interrupted() -> str | None:
+            if self.stop_reason is not None and starting:
+                return "bringup is stopping"
+            if not child.alive():
+                return f"{child.name} exited with status {child.proc.returncode}"
+            if self._stall is not None:
+                return f"{self._stall[0].name} stopped answering"
+            return None
+        try:
+            return lifecycle.change_state(self._lifecycle_clients[node], self._ros[2], transition, timeout, interrupted)
+        except lifecycle.Refused:
+            if not starting:
+                return "refused (not active: a person deactivated it already?)"
+            return child.reason(node, transition, lifecycle.REASON_WAIT) or lifecycle.NO_REASON
+
+    def _bring_up_managed(self, timeout: float) -> bool:
+        """Configure every managed node, then activate them all (False: one failed, said by node and transition)."""
+        managed = [(child, node) for child in self.children for node in child.managed]
+        if not managed:
+            return True
+        for _, node in managed:
+            self._lifecycle_clients[node] = lifecycle.client(self._ros[1], node, getattr(self.args, "namespace", ""))
+        for transition in ("configure", "activate"):
+            for child, node in managed:
+                problem = self._change_state(child, node, transition, timeout)
+                if problem is not None:
+                    if self.stop_reason is None:
+                        self._fail(f"{node}: {transition} failed: {problem}; stopping the graph")
+                    return False
+                if transition == "configure" and node in child.waiting:
+                    self.say(f"{node} is configured and waits for {child.waiting[node]}; it is activated all the "
+                             "same, and acts once that is there")
+                if transition == "activate":
+                    self._activated.append((child, node))
+        self.say(f"configured, then activated: {', '.join(node for _, node in managed)}")
+        return True
+
+    def _deactivate_managed(self, timeout: float) -> None:
+        """Before the SIGINTs: each node bringup activated is deactivated, the last started first (the
+        bridge: its stop byte)."""
+        for child, node in reversed(self._activated):
+            if not child.alive() or child.process.interrupted:
+                continue
+            problem = self._change_state(child, node, "deactivate", timeout)
+            if problem is not None:
+                self.say(f"{node}: deactivate failed: {problem}; going on with the shutdown")
 
     def _wait_for_episode_publisher(self, timeout: float) -> bool:
         """This node's episode subscription has matched the agent's publisher (False: said why)."""
@@ -584,7 +669,8 @@ class Bringup:
             return
         self._stall_handled = True
         child, gap, port, error = self._stall
-        text = f"{child.name} stopped answering (no heartbeat for {gap:.2f} s: frozen or hung)"
+        how = "frozen" if child.heartbeat.stalled_reason == "stopped" else "hung or starved"
+        text = f"{child.name} stopped answering (no heartbeat for {gap:.2f} s: {how})"
         if child.name == BRIDGE:
             text += (f"; sent the stop byte to {port} in its place" if error is None
                      else f"; the stop byte could not be sent in its place: {error}")
@@ -706,6 +792,8 @@ class Bringup:
             self._handle_stall()   # a stall while the graph was still starting
         if self.stop_reason:
             self.say(f"stopping ({self.stop_reason})")
+        if not self._abort_wanted and self._ros is not None and self._signals < 2:
+            self._deactivate_managed(min(timeout, DEACTIVATE_TIMEOUT))
         if self._abort_wanted:
             # The robot first: the bridge's parting stop, at once; then the referee (the sim, or the
             # agent), still running, reports the episode the fault cut off as aborted.
@@ -746,7 +834,7 @@ class Bringup:
             beat = child.heartbeat
             if beat is not None and beat.beats:
                 self.say(f"{child.name}'s heartbeat: {beat.beats} beats, longest gap {beat.longest_gap:.3f} s "
-                         f"(timeout {beat.timeout:g} s)")
+                         f"(timeouts {beat.timeout:g} s stopped, {beat.hang_timeout:g} s running)")
         statuses = ", ".join(f"{c.name} {c.proc.returncode}" for c in self.children)
         if statuses:
             self.say(f"exit statuses: {statuses}")
