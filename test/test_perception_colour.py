@@ -10,6 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
+from gridnav_core import camera_info
+from gridnav_core.camera_info import CameraInfo
 from gridnav_core.gridworld import GridSpec
 from gridnav_perception import calibrate, colour_calibration
 from gridnav_perception.colour_margins import colour_margins, marginal
@@ -198,3 +200,48 @@ def test_a_few_pictures_of_the_layout_give_thresholds_that_fit_them_all(tmp_path
     text = capsys.readouterr().out
     assert "from 2 picture(s)" in text and text.count("as the layout says") == 2, text
     assert f"obstacle_min_saturation: {both['obstacle_min_saturation']}" in text
+
+
+def test_with_a_camera_info_the_colour_check_looks_at_the_markers_on_their_plane():
+    # Tilted camera, plate 0.10 m up: on the floor's homography the plate appears up to a third of a cell
+    # away from the floor point under it (the pose, calibrated); the colour check must look where perception
+    # measured the markers (the plate's plane), or it misses a marker (it did, in 2 of these 8 frames).
+    scenes = WebcamScenes(SPEC, "tilt", seed=21)
+    for _ in range(8):
+        frame = scenes.draw()
+        config = PerceptionConfig.from_yaml(arena_corners=frame.corners.ravel().tolist(),
+                                            marker_height_m=frame.plate_height_m)
+        extractor = GridExtractor(config, SPEC, camera_info=CameraInfo.from_mapping(frame.camera_info))
+        detection = extractor.extract(frame.bgr)
+        assert detection is not None
+        pixels = {m.colour: m.pixels for m in colour_margins(extractor, frame.bgr, detection, 10.0)}
+        assert pixels["red marker"] >= 50 and pixels["blue marker"] >= 50, pixels
+
+
+def test_calibrate_with_a_camera_info_writes_it_and_its_thresholds_read_calibrated_frames(tmp_path, capsys):
+    scenes = WebcamScenes(SPEC, "barrel", seed=21)
+    frame = scenes.draw()
+    while len(frame.obstacles) < 4:
+        frame = scenes.draw()
+    png, settings = tmp_path / "arena.png", tmp_path / "my_camera.yaml"
+    cv2.imwrite(str(png), frame.bgr)
+    lens = camera_info.write(tmp_path / "camera_info.yaml", CameraInfo.from_mapping(frame.camera_info))
+    status = calibrate.main([str(png), "--corners", corners(frame), "--robot", f"{frame.agent[0]},{frame.agent[1]}",
+                             "--obstacles", " ".join(f"{r},{c}" for r, c in frame.obstacles),
+                             "--set", f"camera_info_file={lens}", "--set", f"marker_height_m={frame.plate_height_m}",
+                             "--write", str(settings)])
+    text = capsys.readouterr().out
+    assert status == 0, text
+    assert "as the layout says" in text
+    written = calibrate.read_settings(settings)
+    assert written["camera_info_file"] == str(lens) and written["marker_height_m"] == frame.plate_height_m
+    # other layouts, each with its own camera: read with the thresholds and that camera's geometry
+    others = WebcamScenes(SPEC, "barrel", seed=22)
+    thresholds = {k: v for k, v in written.items()
+                  if k not in ("image_width", "image_height", "arena_corners", "camera_info_file")}
+    read = []
+    for _ in range(6):
+        f = others.draw()
+        config = PerceptionConfig.from_yaml(arena_corners=f.corners.ravel().tolist(), **thresholds)
+        read.append(outcome(GridExtractor(config, SPEC, camera_info=CameraInfo.from_mapping(f.camera_info)), f))
+    assert read == ["exact"] * 6, read
