@@ -10,7 +10,7 @@ import pytest
 
 from gridnav_core import config
 from gridnav_core.config import ConfigError
-from gridnav_core.gridworld import GridSpec
+from gridnav_core.gridworld import GridSpec, cell_size_m
 from gridnav_perception.extractor import GridExtractor
 from gridnav_perception.settings import PerceptionConfig
 from gridnav_sim.physical.camera import CameraModel, CameraNoise, FrameEffects, marker_discs
@@ -20,7 +20,7 @@ from gridnav_sim.scene import (Lens, OverheadView, PinholeCamera, Prism, SceneRe
 
 SPEC = GridSpec.from_config()
 ARENA = config.load("arena.yaml")
-CELL_M = ARENA["arena"]["cell_size_m"]
+CELL_M = cell_size_m()
 STYLE = RenderStyle.from_config()
 FLAT = SceneStyle.from_config()
 RAISED = SceneStyle.from_config(obstacle_height_m=0.12, plate_height_m=0.10)
@@ -257,3 +257,13 @@ def test_perception_reads_a_webcam_view_given_its_corners():
     obstacles = [(2, 2), (5, 7), (3, 4)]
     detection = extractor.extract(bgr(renderer.render(4.5, 6.5, 0.7, obstacles)))
     assert np.array_equal(detection.state, SPEC.encode((6, 4), obstacles, np.uint8))
+
+
+def test_the_cell_size_is_the_model_files_and_an_arena_file_that_repeats_it_is_refused():
+    assert CELL_M == config.load("gridnav.yaml")["arena"]["cell_size_m"] == 0.25
+    assert "cell_size_m" not in ARENA["arena"]
+    old = {**ARENA, "arena": {**ARENA["arena"], "cell_size_m": 0.3}}   # an arena file of before
+    with pytest.raises(ConfigError, match="arena.cell_size_m in arena.yaml has moved to gridnav.yaml"):
+        SceneRenderer.from_config(SPEC, old)
+    with pytest.raises(ConfigError, match="must be a positive number of metres"):
+        cell_size_m({"arena": {"cell_size_m": 0}})
