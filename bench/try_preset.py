@@ -4,6 +4,7 @@
         --eval 5000,20000,100000 --set gamma=0.9 --set epsilon.decay_fraction=0.1
     .venv/bin/python bench/try_preset.py --preset fast --episodes 500 --eval 300,400,500 --seeds 0,1,2 \
         --set gamma=0.95
+    .venv/bin/python bench/try_preset.py --preset fast --episodes 5000 --eval 5000 --also pass,heading,cell_centre
 
 How the numbers in config/agent.yaml were chosen (docs/results/tuning.md): each `--set
 key=value` replaces one value of the preset (dots reach into nested keys; values are JSON).
@@ -18,8 +19,11 @@ import argparse
 import dataclasses
 import json
 
+from gridnav_agent.evaluate import TEST_SEED_OFFSET, evaluate
 from gridnav_agent.presets import Preset, preset_mapping
 from gridnav_agent.trainer import RunSettings, Trainer
+from gridnav_core.gridworld import GridSpec
+from gridnav_sim.robot_moves import load_moves
 
 
 def main() -> int:
@@ -33,6 +37,9 @@ def main() -> int:
                     "the layouts and the fixed layout)")
     ap.add_argument("--test", type=int, default=1000, help="test episodes per milestone")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=JSON")
+    ap.add_argument("--also", default="", metavar="WORLD,...",
+                    help="also test at every milestone in these worlds: pass, collide (the grid world with that "
+                         "diagonal rule), or a bridge of config/robot_moves.yaml (moves as the physical robot's)")
     a = ap.parse_args()
     preset = preset_mapping(a.preset)
     for item in a.set:
@@ -49,6 +56,7 @@ def main() -> int:
     obstacles = a.obstacles if a.obstacles == "random" else int(a.obstacles)
     milestones = tuple(int(x) for x in a.eval.split(",") if int(x) <= a.episodes)
     seeds = [int(x) for x in a.seeds.split(",")]
+    worlds = [w for w in a.also.split(",") if w]
     runs = []
     for seed in seeds:
         t = Trainer(RunSettings(scenario=a.scenario, obstacles=obstacles, episodes=a.episodes, preset=a.preset,
@@ -56,6 +64,14 @@ def main() -> int:
                                 test_episodes=a.test, tensorboard=False), preset=preset)
 
         def show(r):
+            for world in worlds:
+                spec, moves = world_spec(world)
+                e = evaluate(t.greedy, spec, a.scenario, obstacles, seed, seed + TEST_SEED_OFFSET, a.test,
+                             robot_moves=moves)
+                r[world] = e.accuracy
+                r[f"{world} ratio"] = e.path_cost_ratio
+                print(f"  seed {seed}, episodes {r['milestone']:>6}, in {world}: accuracy {100 * e.accuracy:5.1f}%, "
+                      f"collisions {100 * e.collision_rate:4.1f}%, path-cost ratio {e.path_cost_ratio:.3f}", flush=True)
             print(f"  seed {seed}, episodes {r['milestone']:>6}: accuracy {100 * r['accuracy']:5.1f}%, collisions "
                   f"{100 * r['collision_rate']:4.1f}%, path-cost ratio {r['path_cost_ratio']:.3f}, epsilon "
                   f"{r['epsilon']:.2f}, loss {r['loss']:.3f}, updates {r['updates']}, {r['wall_time']:.0f} s",
@@ -71,7 +87,18 @@ def main() -> int:
         print(f"  episodes {m:>6}: accuracy {100 * sum(acc) / len(acc):5.1f}% (lowest {100 * min(acc):.1f}%), "
               f"path-cost ratio {sum(ratio) / len(ratio):.3f} (highest {max(ratio):.3f}), "
               f"{sum(r['wall_time'] for r in rows) / len(rows):.0f} s of training")
+        for world in worlds:
+            acc, ratio = [r[world] for r in rows], [r[f"{world} ratio"] for r in rows]
+            print(f"      in {world}: accuracy {100 * sum(acc) / len(acc):5.1f}% (lowest {100 * min(acc):.1f}%), "
+                  f"path-cost ratio {sum(ratio) / len(ratio):.3f} (highest {max(ratio):.3f})")
     return 0
+
+
+def world_spec(world: str):
+    """The grid world to test in: (spec, robot moves or None)."""
+    if world in ("pass", "collide"):
+        return GridSpec.from_config(diagonal_past_obstacle=world), None
+    return GridSpec.from_config(), load_moves(world)
 
 
 if __name__ == "__main__":

@@ -59,3 +59,12 @@ presets:
     # the learner also charges the last move its length, so the shortest path wins the tie.
     charge_goal_move: true
     epsilon: {start: 1.0, end: 0.02, decay_episodes: 250}   # whatever the budget: 500 episodes is the goal
+    # Robot-ready (docs/results/transfer): the policy is for a round robot that drifts, not for the
+    # grid world's point. It trains and tests with the corner-aware rule (a diagonal beside an
+    # obstacle is a collision, as it is for the robot's footprint) and trains with moves that end
+    # as the physical arena model's robot ends them with the paper's bridge (aim: heading), as
+    # measured in config/robot_moves.yaml: off-centre, now and then one cell aside or short, a side
+    # scraped after drift. The heading bridge's moves are the harder of the two (its drift adds up
+    # from move to move; the centring bridge's does not), so a policy trained on them serves both.
+    diagonal_past_obstacle: collide
+    robot_moves: heading

@@ -20,7 +20,10 @@
     resume: ""                  # checkpoint to continue from; "auto" = run_dir/checkpoints/latest.pt
     tensorboard: true           # write TensorBoard events under run_dir/tensorboard
     progress_interval: 1.0      # seconds between progress messages on /trainer/progress
-    diagonal_past_obstacle: ""  # pass | collide: may a diagonal pass an obstacle's corner? "" = gridnav.yaml's (pass)
+    diagonal_past_obstacle: ""  # pass | collide: may a diagonal pass an obstacle's corner? "" = the preset's, else
+                                # gridnav.yaml's (pass)
+    robot_moves: ""             # heading | cell_centre: train with moves that end as the physical robot's do with
+                                # that bridge (config/robot_moves.yaml); "" = the preset's; none = grid-world moves
     train_sizes: ""             # arenas to train on, "6x8,8x10,..." (rows x cols); "" = gridnav.yaml's only.
                                 # Several sizes need a network that serves any arena (the fast preset's);
                                 # tests stay on gridnav.yaml's arena. Results: docs/results/arena_sizes.md

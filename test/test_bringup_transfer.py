@@ -37,6 +37,28 @@ def test_failures_are_told_apart_by_where_the_contact_came():
     assert failure_kind(episode("collision", [4.5, 4.1], [3, 5], 0.05)) == "footprint scraped a side on a straight move"
 
 
+def record(outcome, cost=5.0, optimal=5.0, command=None, phase="test", trained=0):
+    ep = {**episode(outcome, [4.5, 4.1], [3, 5], 0.05), "cost": cost, "optimal_cost": optimal,
+          "command_at_contact": command}
+    return {"phase": phase, "trained": trained, "outcome": outcome, "episode": ep}
+
+
+def test_aborted_episodes_are_counted_apart_and_collisions_say_what_the_robot_was_doing():
+    cond = transfer.Condition("zero-shot", {}, [], 1)
+    cond.records = ([record("success", 5.0, 5.0), record("success", 6.0, 5.0), record("collision", command="forward"),
+                     record("collision", command="right"), record("aborted")])
+    [b] = transfer.blocks(cond)
+    # 4 scored: 2 successes, 2 collisions; the aborted one is in neither count
+    assert (b["episodes"], b["successes"], b["aborted"]) == (4, 2, 1)
+    assert b["accuracy"] == 0.5 and b["collision"] == 0.5
+    assert b["path_cost_ratio"] == pytest.approx((1.0 + 1.2) / 2)
+    table = "\n".join(transfer.failure_table({"zero-shot": {"records": cond.records}}))
+    assert "| footprint scraped a side on a straight move, driving | 1 (25.0%) |" in table
+    assert "| footprint scraped a side on a straight move, turning | 1 (25.0%) |" in table
+    assert "Aborted test episodes (a bridge fault ended them; counted apart, not scored): zero-shot 1." in table
+    assert transfer.contact_command({"command_at_contact": None}) == "command not recorded"
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_short_transfer_run_through_the_graph(tmp_path):
@@ -61,6 +83,10 @@ def test_a_short_transfer_run_through_the_graph(tmp_path):
         # every episode was refereed by the sim and came back with an outcome and its path
         assert r["outcome"] in ("success", "collision", "timeout"), r
         assert r["episode"]["world"] == "physical" and r["episode"]["mode"] == "serial"
+        # the motor commands as they reached the robot, each with its time and the pose then
+        names = [c[0] for c in r["episode"]["commands"]]
+        assert "forward" in names and set(names) <= {"forward", "left", "right", "stop"}
+        assert (r["episode"]["command_at_contact"] in ("forward", "left", "right", "stop")) == (r["outcome"] == "collision")
     assert [b["trained"] for b in fine["blocks"]] == [0, 1] and not fine["cut_short"]
     text = (out / "transfer.md").read_text()
     assert "| real training episodes | zero-shot | fine-tuned |" in text and "finished" in text

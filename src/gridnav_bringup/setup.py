@@ -23,6 +23,7 @@ setup(
         "console_scripts": [
             "bringup = gridnav_bringup.bringup:main",
             "transfer = gridnav_bringup.transfer:main",
+            "measure_moves = gridnav_bringup.measure_moves:main",
             "quickstart = gridnav_bringup.quickstart:main",
             "drill = gridnav_bringup.drill:main",
             "fleet = gridnav_bringup.fleet:main",

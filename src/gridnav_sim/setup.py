@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         # Each package installs its own config files (gridnav_core.config finds them there).
-        ("share/" + PACKAGE + "/config", ["../../config/sim.yaml", "../../config/arena.yaml"]),
+        ("share/" + PACKAGE + "/config", ["../../config/sim.yaml", "../../config/arena.yaml", "../../config/robot_moves.yaml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.

@@ -84,16 +84,17 @@ class Episodes:
 
 def play(act: Callable[[np.ndarray], np.ndarray], spec: GridSpec, scenario: str, obstacles: int | str,
          layout_seed: int, episode_seed: int, n_episodes: int = 1000,
-         layouts: tuple[np.ndarray, np.ndarray] | None = None) -> Episodes:
+         layouts: tuple[np.ndarray, np.ndarray] | None = None, robot_moves=None) -> Episodes:
     """Play ``n_episodes`` test episodes at once with the greedy ``act``, keeping each one.
 
     ``layouts`` (start cell indices (N,), obstacle masks (N, cells)) poses exact layouts
-    instead of drawing them; ``n_episodes`` is then their number.
+    instead of drawing them; ``n_episodes`` is then their number. ``robot_moves`` (a
+    :class:`gridnav_sim.robot_moves.MoveModel`): moves end as the physical robot's do.
     """
     if layouts is not None:
         n_episodes = len(layouts[0])
     venv = VectorGridWorld(spec, n_episodes, scenario, obstacles, layout_seed=layout_seed,
-                           episode_seed=episode_seed, autoreset=False, track_optimal=True)
+                           episode_seed=episode_seed, autoreset=False, track_optimal=True, robot_moves=robot_moves)
     obs = venv.reset() if layouts is None else venv.pose(*layouts)
     start, mask = venv.cell.copy(), venv.obstacle_mask.copy()
     optimal = venv.optimal_cost.copy()
@@ -141,7 +142,9 @@ def by_obstacle_count(episodes: Episodes) -> dict[int, EvalResult]:
 
 
 def evaluate(act: Callable[[np.ndarray], np.ndarray], spec: GridSpec, scenario: str,
-             obstacles: int | str, layout_seed: int, episode_seed: int, n_episodes: int = 1000) -> EvalResult:
+             obstacles: int | str, layout_seed: int, episode_seed: int, n_episodes: int = 1000,
+             robot_moves=None) -> EvalResult:
     """Play ``n_episodes`` test episodes at once with the greedy ``act``."""
-    return summarize(play(act, spec, scenario, obstacles, layout_seed, episode_seed, n_episodes))
+    return summarize(play(act, spec, scenario, obstacles, layout_seed, episode_seed, n_episodes,
+                          robot_moves=robot_moves))
 

@@ -2,15 +2,18 @@
 
     ros2 run gridnav_agent evaluate --policy runs/fast/policy.pt
         [--scenario dynamic-dynamic] [--obstacles random|N] [--episodes 1000] [--seed S]
-        [--layout-seed L] [--rows R --cols C] [--device cpu] [--json]
-        [--trajectories DIR [--pictures K]]
+        [--layout-seed L] [--rows R --cols C] [--rule pass|collide] [--robot-moves BRIDGE]
+        [--device cpu] [--json] [--trajectories DIR [--pictures K]]
 
 Prints the accuracy, collision and timeout rates and the path-cost ratio, and for the random
 obstacle count the same per obstacle count. Scenario, obstacles and seeds default to what the
 policy was trained on (its metadata). Test layouts come from episode seed
 ``seed + TEST_SEED_OFFSET`` (1 000 003), a stream training never draws from; with the default
 ``--seed`` (the policy's training seed) the first of them are the very test episodes the
-trainer scored its evaluations on. ``--trajectories DIR`` writes pictures of K episodes (the first failures,
+trainer scored its evaluations on. ``--rule`` tests in the grid world with that diagonal rule
+(default: the policy's); ``--robot-moves BRIDGE`` with moves that end as the physical robot's do
+with that bridge (config/robot_moves.yaml, gridnav_sim.robot_moves), the path-cost ratio then
+against the grid world's optimum. ``--trajectories DIR`` writes pictures of K episodes (the first failures,
 up to half, and the first successes) and a contact sheet of them. Exit status: 0, or 2 with
 one line for a bad option, a missing or unreadable policy, or an arena the policy cannot serve.
 """
@@ -25,7 +28,7 @@ import sys
 from pathlib import Path
 
 from gridnav_core import config as gconfig
-from gridnav_core.gridworld import SCENARIOS, GridSpec
+from gridnav_core.gridworld import DIAGONAL_RULES, SCENARIOS, GridSpec
 
 from .checkpoint import CheckpointError
 from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, summarize
@@ -51,6 +54,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="what the fixed-* scenarios keep fixed (default: the policy's)")
     ap.add_argument("--rows", type=int, help="another arena: rows (with --cols), at the paper's obstacle density")
     ap.add_argument("--cols", type=int, help="another arena: columns (with --rows)")
+    ap.add_argument("--rule", choices=DIAGONAL_RULES, help="the grid world's rule for a diagonal beside an "
+                    "obstacle (default: the policy's)")
+    ap.add_argument("--robot-moves", dest="robot_moves", metavar="BRIDGE",
+                    help="moves end as the physical robot's do with this bridge (heading, cell_centre)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
     ap.add_argument("--trajectories", metavar="DIR", help="write trajectory pictures and a contact sheet here")
@@ -73,7 +80,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 def arena_for(args, metadata: dict) -> GridSpec:
     """The arena to test on: the policy's own (its size and diagonal rule), or --rows x --cols of it."""
     grid = metadata.get("grid") or {}
-    rule = grid.get("diagonal_past_obstacle")
+    rule = getattr(args, "rule", None) or grid.get("diagonal_past_obstacle")
     try:
         spec = GridSpec.from_config(**({"diagonal_past_obstacle": rule} if rule else {}))
         rows = args.rows if args.rows is not None else int(grid.get("rows", spec.rows))
@@ -133,7 +140,15 @@ def run(args) -> dict:
             raise EvaluateError(f"{args.policy} (trained on a {trained.get('rows')}x{trained.get('cols')} arena) "
                                 f"cannot act on this {spec.rows}x{spec.cols} one: {str(exc).splitlines()[0]}") from None
 
-    episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes)
+    moves = None
+    if args.robot_moves:
+        from gridnav_sim.robot_moves import load_moves
+        try:
+            moves = load_moves(args.robot_moves)
+        except gconfig.ConfigError as exc:
+            raise EvaluateError(str(exc)) from None
+    episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes,
+                    robot_moves=moves)
     result = summarize(episodes)
     report = {
         "policy": str(args.policy),
@@ -142,7 +157,8 @@ def run(args) -> dict:
                        "rows": trained.get("rows"), "cols": trained.get("cols"), "seed": meta.get("seed")},
         "scenario": scenario, "obstacles": obstacles, "rows": spec.rows, "cols": spec.cols,
         "max_steps": spec.max_steps, "random_obstacles": list(spec.random_obstacles),
-        "diagonal_past_obstacle": spec.diagonal_past_obstacle,
+        "diagonal_past_obstacle": spec.diagonal_past_obstacle, "robot_moves": args.robot_moves,
+        "trained_with_robot_moves": meta.get("robot_moves"),
         "seed": seed, "episode_seed": seed + TEST_SEED_OFFSET, "layout_seed": layout_seed,
         **result.as_dict(),
         "successes": int(episodes.success.sum()),
@@ -209,7 +225,9 @@ def text_report(r: dict) -> str:
              f"{t['scenario']}, obstacles {t['obstacles']}, {t['rows']}x{t['cols']} arena",
              f"test: {r['episodes']} episodes of {r['scenario']}, obstacles {r['obstacles']}, {r['rows']}x{r['cols']} "
              f"arena (step limit {r['max_steps']}), episode seed {r['episode_seed']} = {r['seed']} + "
-             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}",
+             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}; diagonal rule "
+             f"{r['diagonal_past_obstacle']}; moves "
+             + (f"as the physical robot's with bridge {r['robot_moves']}" if r["robot_moves"] else "of the grid world"),
              f"  accuracy         {percent(r['accuracy'])}",
              f"  collision rate   {percent(r['collision_rate'])}",
              f"  timeout rate     {percent(r['timeout_rate'])}",

@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from gridnav_core import config
+from gridnav_core.gridworld import DIAGONAL_RULES
 
 PRESETS_FILE = "agent.yaml"
 NETWORK_TYPES = ("mlp", "ego_mlp", "grid_conv", "ego_window")
@@ -153,6 +154,12 @@ class Preset:
     #: (episodes, gradient steps per transition): from that many training episodes on, learn at
     #: that rate instead (a policy that is already good needs fewer updates); (0, -1): never
     later_updates: tuple[int, float] = (0, -1.0)
+    #: the grid world's rule for a diagonal beside an obstacle that this preset trains and tests
+    #: with (pass | collide); "" = config/gridnav.yaml's
+    diagonal_past_obstacle: str = ""
+    #: train in the batched grid world with moves that end as the physical robot's do with this
+    #: bridge (a bridge of config/robot_moves.yaml: gridnav_sim.robot_moves); "" = the grid world's moves
+    robot_moves: str = ""
 
     @classmethod
     def from_mapping(cls, name: str, data: Mapping[str, Any]) -> "Preset":
@@ -182,7 +189,9 @@ class Preset:
                 all_actions=_bool(data.get("all_actions", False), where),
                 discount_by_length=_bool(data.get("discount_by_length", False), where),
                 policy_from_target=_bool(data.get("policy_from_target", False), where),
-                later_updates=_later_updates(data.get("later_updates"), where))
+                later_updates=_later_updates(data.get("later_updates"), where),
+                diagonal_past_obstacle=_text(data.get("diagonal_past_obstacle", ""), where),
+                robot_moves=_text(data.get("robot_moves", ""), where))
         except (KeyError, TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: bad or missing {exc}") from None
         preset.validate()
@@ -205,6 +214,9 @@ class Preset:
             (self.later_updates[0] >= 0 and (self.later_updates[1] >= 0 or self.later_updates == (0, -1.0)),
              f"later_updates needs after_episodes and updates_per_step of 0 or more, got {self.later_updates}"),
             (0 <= self.target_tau <= 1, f"target_tau must be in [0, 1], got {self.target_tau}"),
+            (self.diagonal_past_obstacle in ("", *DIAGONAL_RULES),
+             f"diagonal_past_obstacle must be one of {', '.join(DIAGONAL_RULES)} (or left out), got "
+             f"{self.diagonal_past_obstacle!r}"),
             (0 <= self.epsilon.end <= self.epsilon.start <= 1, f"epsilon needs 0 <= end <= start <= 1, got {self.epsilon}"),
             (0 <= self.epsilon.decay_fraction <= 1, f"epsilon decay_fraction must be in [0, 1], got "
                                                     f"{self.epsilon.decay_fraction}"),
@@ -228,6 +240,9 @@ class Preset:
         after, rate = out.pop("later_updates")
         if rate >= 0:
             out["later_updates"] = {"after_episodes": after, "updates_per_step": rate}
+        for key in ("diagonal_past_obstacle", "robot_moves"):
+            if not out[key]:
+                del out[key]
         return out
 
     def updates_per_step_at(self, episodes: int) -> float:
@@ -269,6 +284,12 @@ def _presets() -> dict[str, Any]:
 def _int(value, where: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise config.ConfigError(f"{where}: expected an integer, got {value!r}")
+    return value
+
+
+def _text(value, where: str) -> str:
+    if not isinstance(value, str):
+        raise config.ConfigError(f"{where}: expected a string, got {value!r}")
     return value
 
 

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_sim.robot_moves import load_moves
 from gridnav_sim.vector import VectorGridWorld
 
 from . import checkpoint
@@ -57,7 +58,8 @@ class RunSettings:
     run_dir: str | None = None
     resume: str = ""              # checkpoint to continue from ("" = fresh start)
     tensorboard: bool = True
-    diagonal_past_obstacle: str = ""  # pass | collide; "" = config/gridnav.yaml's
+    diagonal_past_obstacle: str = ""  # pass | collide; "" = the preset's, else config/gridnav.yaml's
+    robot_moves: str = ""             # a bridge of config/robot_moves.yaml; "" = the preset's; "none": grid moves
     checkpoint_every_s: float = 30.0  # seconds between saves of checkpoints/latest.pt, besides evaluations
     # Arenas to train on, as (rows, cols): () = the configured arena only. Each gets the preset's
     # n_envs games side by side; a network whose weights serve any arena (ego_window) is needed.
@@ -121,11 +123,18 @@ class Progress:
 class Trainer:
     def __init__(self, run: RunSettings, preset: Preset | None = None, spec: GridSpec | None = None):
         self.run = run
-        rule = {"diagonal_past_obstacle": run.diagonal_past_obstacle} if run.diagonal_past_obstacle else {}
-        self.spec = spec or GridSpec.from_config(**rule)
+        self.preset = p = preset if preset is not None else load_preset(run.preset)
+        rule = run.diagonal_past_obstacle or p.diagonal_past_obstacle
+        self.spec = spec or GridSpec.from_config(**({"diagonal_past_obstacle": rule} if rule else {}))
         self.spec.check_scenario(run.scenario, run.obstacles)
         run.check()
-        self.preset = p = preset if preset is not None else load_preset(run.preset)
+        # The training games' moves: the grid world's, or as the physical robot ends them (tests stay
+        # in the grid world of self.spec).
+        self.robot_moves = run.robot_moves or p.robot_moves
+        self.robot_moves = "" if self.robot_moves == "none" else self.robot_moves
+        self._move_model = load_moves(self.robot_moves) if self.robot_moves else None
+        if self._move_model is not None and p.all_actions:
+            raise ValueError("all_actions learns the grid world's own outcomes; it cannot train with robot_moves")
         torch.set_num_threads(run.threads)
         torch.manual_seed(run.seed)
         self.rng = np.random.default_rng(run.seed)
@@ -187,7 +196,7 @@ class Trainer:
             base = list(episode_seed) if isinstance(episode_seed, (tuple, list)) else [episode_seed]
             seed = episode_seed if i == 0 else [*base, 7919, rows, cols]   # a stream of its own per arena
             venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
-                                   layout_seed=self.run.layout_seed, episode_seed=seed)
+                                   layout_seed=self.run.layout_seed, episode_seed=seed, robot_moves=self._move_model)
             self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
 
     def act(self, inputs: np.ndarray, epsilon: float) -> np.ndarray:
@@ -354,6 +363,7 @@ class Trainer:
             "preset": self.preset.name, "network": self.preset.network.to_dict(),
             "network_shape": describe(self.preset.network, self.spec),
             "grid": grid_metadata(self.spec), "trained_on": [list(size) for size in self.sizes],
+            "robot_moves": self.robot_moves or None,
             "config": self.preset.config_dict(),
             "scenario": r.scenario, "obstacles": r.obstacles, "seed": r.seed, "layout_seed": r.layout_seed,
             "episodes_trained": self.episodes, "steps_trained": self.steps, "updates": self.learner.updates,

@@ -41,7 +41,10 @@ DESCRIPTIONS = {
     "resume": "checkpoint to continue from; 'auto' = run_dir/checkpoints/latest.pt; '' = fresh",
     "tensorboard": "write TensorBoard events",
     "progress_interval": "seconds between progress messages",
-    "diagonal_past_obstacle": "grid-world rule for diagonals beside obstacles: pass | collide ('' = gridnav.yaml's)",
+    "diagonal_past_obstacle": "grid-world rule for diagonals beside obstacles: pass | collide ('' = the preset's, "
+                              "else gridnav.yaml's)",
+    "robot_moves": "train with moves that end as the physical robot's do with this bridge of config/robot_moves.yaml "
+                   "(heading | cell_centre); '' = the preset's; none = the grid world's moves",
     "train_sizes": "arenas to train on, as 'RxC,RxC,...' ('' = gridnav.yaml's arena only)",
 }
 
@@ -74,6 +77,7 @@ class TrainerNode(Node):
                           seed=p.seed, layout_seed=p.layout_seed, device=p.device, threads=p.threads,
                           test_episodes=p.test_episodes, eval_every=p.eval_every, run_dir=p.run_dir,
                           resume=resume, tensorboard=p.tensorboard, diagonal_past_obstacle=p.diagonal_past_obstacle,
+                          robot_moves=p.robot_moves,
                           checkpoint_every_s=p.checkpoint_every_s, train_sizes=parse_sizes(p.train_sizes))
         try:
             self.trainer = Trainer(run)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import shutil
@@ -208,10 +209,9 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
                 cond.records.append({"phase": phase, "trained": trained, "outcome": outcome, "episode": rec,
                                      "agent_saw": agent_view["outcome"] if agent_view else None})
             if phase == "test":
-                block = [r for r in cond.records[-n:]]
-                acc = sum(r["outcome"] == "success" for r in block) / max(1, len(block))
-                print(f"[{cond.name}] after {trained} real training episodes: test accuracy {100 * acc:.1f}% "
-                      f"({len(block)} episodes)", flush=True)
+                b = summarize_block(trained, cond.records[-n:])
+                print(f"[{cond.name}] after {trained} real training episodes: test accuracy {block_text(b)}",
+                      flush=True)
                 on_block()
     finally:
         referee.close()
@@ -337,15 +337,46 @@ def main(argv=None) -> int:
     return 1 if any(c.error for c in chosen) else 0
 
 
+# An episode the bridge's fault cut short (the graph's heartbeat watchdog): not the policy's doing,
+# so it is counted apart and scored neither way.
+UNSCORED = ("aborted",)
+
+
+def summarize_block(trained: int, records: list[dict]) -> dict:
+    """One test block: accuracy over its scored episodes, the path-cost ratio of its successes
+    against the grid world's optimum, and the episodes left unscored."""
+    outcomes = [r["outcome"] for r in records]
+    scored = [o for o in outcomes if o not in UNSCORED]
+    n = len(scored)
+    ratios = [r["episode"]["cost"] / r["episode"]["optimal_cost"] for r in records
+              if r["outcome"] == "success" and r.get("episode") and r["episode"].get("optimal_cost")]
+    share = (lambda k: scored.count(k) / n) if n else (lambda k: math.nan)
+    return {"trained": trained, "episodes": n, "successes": scored.count("success"), "accuracy": share("success"),
+            "collision": share("collision"), "timeout": share("timeout"), "stuck": scored.count("stuck"),
+            "aborted": outcomes.count("aborted"),
+            "path_cost_ratio": sum(ratios) / len(ratios) if ratios else math.nan}
+
+
+def block_text(b: dict) -> str:
+    text = (f"{100 * b['accuracy']:.1f}% ({b['successes']} of {b['episodes']}), path-cost ratio "
+            f"{b['path_cost_ratio']:.3f}")
+    return text + (f"; {b['aborted']} aborted (bridge fault, not scored)" if b["aborted"] else "")
+
+
 def blocks(cond: Condition) -> list[dict]:
     """Consecutive test episodes grouped by how many training episodes preceded them."""
     out: dict[int, list] = {}
     for r in cond.records:
         if r["phase"] == "test":
-            out.setdefault(r["trained"], []).append(r["outcome"])
-    return [{"trained": k, "episodes": len(v), "accuracy": v.count("success") / len(v),
-             "collision": v.count("collision") / len(v), "timeout": v.count("timeout") / len(v),
-             "stuck": v.count("stuck")} for k, v in sorted(out.items())]
+            out.setdefault(r["trained"], []).append(r)
+    return [summarize_block(k, v) for k, v in sorted(out.items())]
+
+
+def contact_command(episode: dict | None) -> str:
+    """What the robot was doing when a collision touched: the motor command in force then."""
+    command = (episode or {}).get("command_at_contact")
+    return {"forward": "driving", "back": "driving back", "left": "turning", "right": "turning",
+            "stop": "braking"}.get(command, "command not recorded")
 
 
 def failure_kind(episode: dict | None) -> str:
@@ -356,8 +387,6 @@ def failure_kind(episode: dict | None) -> str:
     would not have counted: on a diagonal heading, the corner of an obstacle beside the path;
     on a straight one, a side, after drift. Otherwise the centre itself entered the cell.
     """
-    import math
-
     if episode is None:
         return "no record (stuck)"
     if episode["outcome"] == "timeout":
@@ -376,23 +405,45 @@ def failure_kind(episode: dict | None) -> str:
 
 def failure_table(results: dict) -> list[str]:
     kinds: dict[str, dict[str, int]] = {}
-    totals = {}
+    totals, aborted = {}, {}
     for name, res in results.items():
         tests = [r for r in res["records"] if r["phase"] == "test"]
-        totals[name] = len(tests)
+        totals[name] = sum(r["outcome"] not in UNSCORED for r in tests)
+        aborted[name] = sum(r["outcome"] in UNSCORED for r in tests)
         for r in tests:
-            if r["outcome"] != "success":
-                kinds.setdefault(failure_kind(r["episode"]), {}).setdefault(name, 0)
-                kinds[failure_kind(r["episode"])][name] += 1
-    if not kinds:
-        return []
+            if r["outcome"] not in ("success", *UNSCORED):
+                kind = failure_kind(r["episode"])
+                if r["outcome"] == "collision":
+                    kind += f", {contact_command(r['episode'])}"
+                kinds.setdefault(kind, {}).setdefault(name, 0)
+                kinds[kind][name] += 1
     names = list(results)
-    lines = ["", "Why test episodes failed (all test blocks pooled; share of that condition's test episodes, %):", "",
-             "| failure | " + " | ".join(f"{n} ({totals[n]})" for n in names) + " |", "|---|" + "---|" * len(names)]
-    for kind, counts in sorted(kinds.items(), key=lambda kv: -sum(kv[1].values())):
-        lines.append(f"| {kind} | " + " | ".join(f"{100 * counts.get(n, 0) / max(1, totals[n]):.1f}"
-                                                for n in names) + " |")
+    lines = []
+    if kinds:
+        lines = ["", "Why test episodes failed (all test blocks pooled; failed episodes, and their share of that "
+                 "condition's scored test episodes; a collision also says what the robot was doing when it touched: "
+                 "the motor command in force):", "",
+                 "| failure | " + " | ".join(f"{n} ({totals[n]})" for n in names) + " |",
+                 "|---|" + "---|" * len(names)]
+        for kind, counts in sorted(kinds.items(), key=lambda kv: -sum(kv[1].values())):
+            lines.append(f"| {kind} | " + " | ".join(f"{counts.get(n, 0)} ({100 * counts.get(n, 0) / max(1, totals[n]):.1f}%)"
+                                                    for n in names) + " |")
+    if any(aborted.values()):
+        lines += ["", "Aborted test episodes (a bridge fault ended them; counted apart, not scored): "
+                  + ", ".join(f"{n} {aborted[n]}" for n in names) + "."]
     return lines
+
+
+def robot_text(results: dict) -> str:
+    """The robot each condition's sim drew from its seed (one for the whole run): its wheels' speed factors."""
+    parts = []
+    for name, res in results.items():
+        gains = next((r["episode"].get("wheel_gains") for r in res["records"] if r.get("episode")), None)
+        if gains:
+            left, right = gains
+            parts.append(f"{name}: wheel speed factors {left:.3f} left, {right:.3f} right "
+                         f"({100 * (left - right) / ((left + right) / 2):+.1f}% left minus right)")
+    return ("  \nThe sim's robot, one per condition for the whole run: " + "; ".join(parts) + ".") if parts else ""
 
 
 TRAJECTORY_PICTURES = 12   # test episodes drawn in trajectories.png, shared among the conditions
@@ -436,8 +487,11 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
              f"bridge aim: {args.bridge_aim or 'config/firebird.yaml'}. "
              f"Scenario dynamic-dynamic, random obstacle count; physical world, "
              f"serial mode, robot speed x{args.time_scale:g}; test blocks of {args.test_episodes} greedy episodes "
-             f"(zero-shot: {args.zero_shot_episodes}).", "",
-             "Test accuracy (%) against real training episodes (collisions / timeouts in brackets):", "",
+             f"(zero-shot: {args.zero_shot_episodes}).{robot_text(results)}", "",
+             "Test accuracy against real training episodes: successes of the scored test episodes, collisions / "
+             "timeouts, and the path-cost ratio of the successes (the robot's cost, eq. 6 by the heading of each "
+             "drive, over the grid world's optimum). An aborted episode (a bridge fault) is counted apart and not "
+             "scored.", "",
              "| real training episodes | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for row in rows:
         cells = []
@@ -445,8 +499,10 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
             b = next((x for x in results[name]["blocks"] if x["trained"] == row), None)
             if b is None and name == "zero-shot" and row == 0 and results[name]["blocks"]:
                 b = results[name]["blocks"][0]
-            cells.append("-" if b is None else f"{100 * b['accuracy']:.0f} ({100 * b['collision']:.0f} / "
-                         f"{100 * b['timeout']:.0f})")
+            cells.append("-" if b is None else
+                         f"{100 * b['accuracy']:.1f}% ({b['successes']}/{b['episodes']}; {100 * b['collision']:.1f}% / "
+                         f"{100 * b['timeout']:.1f}%), ratio {b['path_cost_ratio']:.3f}"
+                         + (f", {b['aborted']} aborted" if b["aborted"] else ""))
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     lines += failure_table(results)
     short = [c.name for c in conds if c.cut_short]

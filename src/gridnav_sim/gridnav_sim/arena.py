@@ -86,6 +86,11 @@ class EpisodeRecord:
     hit: list[int] | None = None      # the obstacle cell hit, collisions only
     duration_s: float = 0.0           # wall-clock seconds from the start to the end
     path: list[list[float]] = field(default_factory=list)   # [x, y] of the centre: the start, each stop, the end
+    # Serial mode: the motor command in force when a collision touched (forward, back: driving;
+    # left, right: turning; stop: braking), and every command as it reached the motors:
+    # [name, model seconds since the start, x, y, heading].
+    command_at_contact: str | None = None
+    commands: list[list] = field(default_factory=list)
     world: str = ""
     mode: str = ""
     extra: dict = field(default_factory=dict)

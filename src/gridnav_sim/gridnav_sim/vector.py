@@ -17,6 +17,7 @@ from gridnav_core.gridworld import GridSpec
 
 from .layouts import LayoutSampler
 from .planner import cost_to_goal
+from .robot_moves import MoveModel, RobotMoves
 
 
 @dataclass
@@ -48,7 +49,7 @@ class VectorGridWorld:
     def __init__(self, spec: GridSpec, n_envs: int, scenario: str = "dynamic-dynamic",
                  obstacles: int | str = "random", layout_seed: int | None = 0,
                  episode_seed: int | None = None, autoreset: bool = True,
-                 track_optimal: bool = False, dtype=np.float32):
+                 track_optimal: bool = False, dtype=np.float32, robot_moves: MoveModel | None = None):
         if n_envs < 1:
             raise ValueError(f"n_envs must be at least 1, got {n_envs}")
         self.spec = spec
@@ -56,6 +57,12 @@ class VectorGridWorld:
         self.autoreset = autoreset
         self.track_optimal = track_optimal
         self.sampler = LayoutSampler(spec, scenario, obstacles, layout_seed, episode_seed)
+        # With robot_moves, moves end as the physical robot's do (gridnav_sim.robot_moves): the
+        # robot's true pose is kept in continuous coordinates and the cell holding it is shown.
+        self.robot = None
+        if robot_moves is not None:
+            base = list(episode_seed) if isinstance(episode_seed, (tuple, list)) else [episode_seed or 0]
+            self.robot = RobotMoves(spec, robot_moves, n_envs, seed=[*base, 104729])
         n, cells, acts = n_envs, spec.n_cells, spec.n_actions
 
         # (cell, action) tables: next cell (the same cell for a bump) and the move's reward.
@@ -118,6 +125,8 @@ class VectorGridWorld:
         self._obs3[rows, :, self._obstacle_bit] = mask
         self._obs3[rows, :, self._agent_bit] = 0
         self._obs3[rows, agent, self._agent_bit] = 1
+        if self.robot is not None:
+            self.robot.place(rows, agent)
         self.steps[rows] = 0
         self.ep_cost[rows] = 0.0
         self.ep_return[rows] = 0.0
@@ -132,6 +141,8 @@ class VectorGridWorld:
         terminated)`` of shapes (N, 8, features), (N, 8), (N, 8). A learner that knows the
         simulator is its model can learn from all eight moves of each state it visits.
         """
+        if self.robot is not None:
+            raise ValueError("outcomes() are the grid world's rules; with robot_moves a move's outcome is drawn")
         n, acts = self.n_envs, self._n_actions
         key = self.cell[:, None] * acts + np.arange(acts)[None, :]            # (N, 8)
         nxt = self._next[key]
@@ -160,14 +171,19 @@ class VectorGridWorld:
         if actions.dtype.kind not in "iu" or actions.min() < 0 or actions.max() >= self._n_actions:
             raise ValueError(f"actions must be integers in 0..{self._n_actions - 1}")
         key = self.cell * self._n_actions + actions
-        nxt = self._next[key]
-        if self._corner:  # a scraped corner: the agent ends on that obstacle, as the single world says
-            side_a, side_b = self._side_a[key], self._side_b[key]
-            nxt = np.where(self._mask_flat[self._mask_base + side_a], side_a,
-                           np.where(self._mask_flat[self._mask_base + side_b], side_b, nxt))
-        collision = self._mask_flat[self._mask_base + nxt]
-        success = self._is_goal[nxt]
-        reward = self._move_reward[key]
+        if self.robot is not None:   # the robot's move: drawn, shown as the cell that holds its centre
+            moved = self.robot.move(actions, self.obstacle_mask, None if self.autoreset else self.active)
+            nxt, collision, success = moved.cell, moved.collision, moved.success
+            reward = np.where(moved.bumped, self.spec.rewards.boundary, -self._move_cost[actions]).astype(np.float32)
+        else:
+            nxt = self._next[key]
+            if self._corner:  # a scraped corner: the agent ends on that obstacle, as the single world says
+                side_a, side_b = self._side_a[key], self._side_b[key]
+                nxt = np.where(self._mask_flat[self._mask_base + side_a], side_a,
+                               np.where(self._mask_flat[self._mask_base + side_b], side_b, nxt))
+            collision = self._mask_flat[self._mask_base + nxt]
+            success = self._is_goal[nxt]
+            reward = self._move_reward[key]
         reward[collision] = self.spec.rewards.obstacle
         reward[success] = self.spec.rewards.goal
 

@@ -217,6 +217,9 @@ class ContinuousArena(Arena):
         self._shown: Pose | None = None
         self._hit: Cell | None = None
         self._contact: tuple[float, float] | None = None
+        self._commands: list[list] = []
+        self._model_start = 0.0
+        self._contact_command: str | None = None
 
     def start(self, t: float, episode: int, start: Cell, obstacles: Iterable[Cell], optimal_cost: float) -> None:
         """Place the robot on ``start``'s centre facing north (plus the world's placement error)."""
@@ -235,6 +238,9 @@ class ContinuousArena(Arena):
         self._bumped_this_move = False
         self._odometer0 = self.robot.odometer_m
         self._shown = self._hit = self._contact = None
+        self._commands: list[list] = []
+        self._model_start = self.robot.model_time(t)
+        self._contact_command: str | None = None
 
     def command(self, t: float, name: str) -> None:
         """A motor command that arrived at wall time ``t``."""
@@ -257,19 +263,18 @@ class ContinuousArena(Arena):
                 x, y = nudge_into(self._hit, pose.x, pose.y, self.world.contact_nudge_cells)
                 self._shown = Pose(x, y, pose.heading)
                 return Advance(0, self._finish(t, "collision", self._shown, self._path(), contact=self._contact_list(),
-                                               hit=list(self._hit), world=self.label, mode="serial"))
+                                               hit=list(self._hit), command_at_contact=self._contact_command,
+                                               **self._more()))
             if self.outcome == "success":
                 # Halted the instant its centre crossed the line, the robot sits on the row boundary,
                 # where camera noise would flip perception between row 0 and row 1; shown a nudge
                 # past the line (as a real robot, driving on, would be), the end is unambiguous.
                 self._shown = Pose(pose.x, min(pose.y, self._goal_line - self.world.contact_nudge_cells),
                                    pose.heading)
-                return Advance(0, self._finish(t, "success", self._shown, self._path(), world=self.label,
-                                               mode="serial"))
-            return Advance(0, self._finish(t, self.outcome, pose, self._path(), world=self.label, mode="serial"))
+                return Advance(0, self._finish(t, "success", self._shown, self._path(), **self._more()))
+            return Advance(0, self._finish(t, self.outcome, pose, self._path(), **self._more()))
         if self._timeout_pending and self.robot.stopped:
-            return Advance(0, self._finish(t, "timeout", self.robot.pose, self._path(), world=self.label,
-                                           mode="serial"))
+            return Advance(0, self._finish(t, "timeout", self.robot.pose, self._path(), **self._more()))
         return NOTHING
 
     def shown_pose(self) -> Pose:
@@ -280,13 +285,22 @@ class ContinuousArena(Arena):
     def _path(self) -> float:
         return (self.robot.odometer_m - self._odometer0) / self.world.cell_size_m
 
+    def _more(self) -> dict:
+        # The robot's per-run factors on its wheel speeds (battery and motor mismatch): one robot's
+        # run differs from another's by them.
+        return {"world": self.label, "mode": "serial", "commands": self._commands,
+                "extra": {"wheel_gains": [round(g, 5) for g in self.robot.wheel_gains]}}
+
     def _contact_list(self):
         return [round(v, 6) for v in self._contact] if self._contact else None
 
     def _on_motor(self, name: str, t: float) -> None:
         if self.done:
             return
-        self._trace(self.robot.pose)   # where each command found the robot: turns and stops
+        pose = self.robot.pose
+        self._trace(pose)   # where each command found the robot: turns and stops
+        self._commands.append([name, round(self.robot.model_time(t) - self._model_start, 4), round(pose.x, 4),
+                               round(pose.y, 4), round(pose.heading, 4)])
         if self._timeout_pending:
             return
         if name == "forward":
@@ -310,11 +324,13 @@ class ContinuousArena(Arena):
             cell = cell_of(new.x, new.y, 1e-6)
             if cell in self.obstacles:
                 self.outcome, self._hit, self._contact = "collision", cell, (new.x, new.y)
+                self._contact_command = self.robot.current
                 return Verdict.HALT
         elif self._squares:
             hit = circle_hits(new.x, new.y, self._radius, self._squares)
             if hit is not None:
                 self.outcome, self._hit, self._contact = "collision", hit, (old.x, old.y)
+                self._contact_command = self.robot.current
                 return Verdict.CONTACT
         x0, x1, y0, y1 = self._limits
         if not (x0 - _EPS <= new.x <= x1 + _EPS and y0 - _EPS <= new.y <= y1 + _EPS):
