@@ -35,7 +35,12 @@ presets:
     network: {type: ego_window, window: [19, 11], rows_behind: 3, hidden: [256, 256], dueling: true}
     optimizer: adam
     fused_adam: true            # the same Adam step in one kernel: 4.7 -> 3.4 ms per update here
-    loss: huber                 # robust to the +-25 targets early on
+    # Mean-squared error: a move beside a block that ends in a collision one time in twenty has a
+    # TD target of -25 then and about +10 otherwise; Huber (beyond an error of 1 it counts every
+    # error alike) learned nearly the typical outcome of such a move, not its expected one, so the
+    # robot's risks below did not show in the policy (heading bridge in the abstraction: 93.5%
+    # with Huber, 97.0% with MSE, docs/results/tuning.md "fourth round").
+    loss: mse
     double: true                # Double DQN: less optimistic max over Q(s', .)
     lr: 0.001
     gamma: 0.85                 # per unit of path length (below); 8 seeds at 500 episodes: ratio 1.013 (0.85), 1.018 (0.9)
@@ -61,10 +66,13 @@ presets:
     epsilon: {start: 1.0, end: 0.02, decay_episodes: 250}   # whatever the budget: 500 episodes is the goal
     # Robot-ready (docs/results/transfer): the policy is for a round robot that drifts, not for the
     # grid world's point. It trains and tests with the corner-aware rule (a diagonal beside an
-    # obstacle is a collision, as it is for the robot's footprint) and trains with moves that end
-    # as the physical arena model's robot ends them with the paper's bridge (aim: heading), as
-    # measured in config/robot_moves.yaml: off-centre, now and then one cell aside or short, a side
-    # scraped after drift. The heading bridge's moves are the harder of the two (its drift adds up
-    # from move to move; the centring bridge's does not), so a policy trained on them serves both.
+    # obstacle is a collision, as it is for the robot's footprint), and half of its training games
+    # move as the physical arena model's robot does with the paper's bridge (aim: heading), by the
+    # numbers measured in config/robot_moves.yaml: off-centre, now and then one cell aside or
+    # short, a side scraped after drift. The heading bridge's moves are the harder of the two (its
+    # drift adds up from move to move; the centring bridge's does not), so a policy trained on them
+    # serves both. The other half keep the grid world's own moves: trained on robot moves alone
+    # the policy looped in the grid world, where nothing drifts (98.5% there, 1.4% timeouts).
     diagonal_past_obstacle: collide
     robot_moves: heading
+    robot_moves_share: 0.5

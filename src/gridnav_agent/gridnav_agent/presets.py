@@ -160,6 +160,8 @@ class Preset:
     #: train in the batched grid world with moves that end as the physical robot's do with this
     #: bridge (a bridge of config/robot_moves.yaml: gridnav_sim.robot_moves); "" = the grid world's moves
     robot_moves: str = ""
+    #: with robot_moves: the share of the training games that move so (the others: the grid world's moves)
+    robot_moves_share: float = 1.0
 
     @classmethod
     def from_mapping(cls, name: str, data: Mapping[str, Any]) -> "Preset":
@@ -191,7 +193,8 @@ class Preset:
                 policy_from_target=_bool(data.get("policy_from_target", False), where),
                 later_updates=_later_updates(data.get("later_updates"), where),
                 diagonal_past_obstacle=_text(data.get("diagonal_past_obstacle", ""), where),
-                robot_moves=_text(data.get("robot_moves", ""), where))
+                robot_moves=_text(data.get("robot_moves", ""), where),
+                robot_moves_share=float(data.get("robot_moves_share", 1.0)))
         except (KeyError, TypeError, ValueError) as exc:
             raise config.ConfigError(f"{where}: bad or missing {exc}") from None
         preset.validate()
@@ -214,6 +217,7 @@ class Preset:
             (self.later_updates[0] >= 0 and (self.later_updates[1] >= 0 or self.later_updates == (0, -1.0)),
              f"later_updates needs after_episodes and updates_per_step of 0 or more, got {self.later_updates}"),
             (0 <= self.target_tau <= 1, f"target_tau must be in [0, 1], got {self.target_tau}"),
+            (0 < self.robot_moves_share <= 1, f"robot_moves_share must be in (0, 1], got {self.robot_moves_share}"),
             (self.diagonal_past_obstacle in ("", *DIAGONAL_RULES),
              f"diagonal_past_obstacle must be one of {', '.join(DIAGONAL_RULES)} (or left out), got "
              f"{self.diagonal_past_obstacle!r}"),
@@ -243,6 +247,8 @@ class Preset:
         for key in ("diagonal_past_obstacle", "robot_moves"):
             if not out[key]:
                 del out[key]
+        if out["robot_moves_share"] == 1.0 or not self.robot_moves:
+            del out["robot_moves_share"]
         return out
 
     def updates_per_step_at(self, episodes: int) -> float:

@@ -195,9 +195,15 @@ class Trainer:
             spec = self.spec if (rows, cols) == (self.spec.rows, self.spec.cols) else self.spec.resized(rows, cols)
             base = list(episode_seed) if isinstance(episode_seed, (tuple, list)) else [episode_seed]
             seed = episode_seed if i == 0 else [*base, 7919, rows, cols]   # a stream of its own per arena
-            venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
-                                   layout_seed=self.run.layout_seed, episode_seed=seed, robot_moves=self._move_model)
-            self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
+            # With robot moves, robot_moves_share of the games move as the robot does, the rest as the
+            # grid world does (a stream of their own).
+            robot = round(self.preset.robot_moves_share * self.n_envs) if self._move_model is not None else 0
+            for n, moves, stream in ((robot, self._move_model, seed), (self.n_envs - robot, None, [*base, 6007, i])):
+                if n == 0:
+                    continue
+                venv = VectorGridWorld(spec, n, self.run.scenario, self.run.obstacles, layout_seed=self.run.layout_seed,
+                                       episode_seed=stream, robot_moves=moves)
+                self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
 
     def act(self, inputs: np.ndarray, epsilon: float) -> np.ndarray:
         actions = self.learner.greedy(inputs)
@@ -269,10 +275,10 @@ class Trainer:
                 if not self.preset.all_actions:   # (with all_actions, this move is among those stored)
                     self._store(world, obs, x, actions, reward, next_obs, res.terminated)
                 world.obs = res.obs
-                self.steps += self.n_envs
+                self.steps += world.venv.n_envs
                 self.episodes += len(res.done_index)
             if len(self.buffer) >= starts:
-                self._update_credit += p.updates_per_step_at(self.episodes) * self.n_envs * len(self.worlds)
+                self._update_credit += p.updates_per_step_at(self.episodes) * sum(w.venv.n_envs for w in self.worlds)
                 while self._update_credit >= 1.0:
                     self.losses.append(self.learner.update(self.buffer.sample(batch)))
                     self._update_credit -= 1.0
