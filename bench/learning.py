@@ -200,7 +200,10 @@ def write_report(results: dict, args) -> None:
              "", f"Scenario {SCENARIO}, obstacles {OBSTACLES}, {args.episodes} training episodes each; test accuracy on "
              f"1000 layouts from unseen seeds, every {FINE} episodes until a contender first scores "
              f"{100 * SWITCH:.0f}%, then every {COARSE} (and at {', '.join(map(str, ALWAYS))}); the time to a level is "
-             "the first of two consecutive evaluations at or above it; training wall time only.", "",
+             "the first of two consecutive evaluations at or above it; training wall time only. Each gridnav preset "
+             "is tested in its own grid world: `fast` with its corner-aware rule (a diagonal beside an obstacle is a "
+             "collision; it also trains half its games with the physical robot's moves, config/agent.yaml), `paper` "
+             "and SB3 in the paper's.", "",
              "| contender | at 500 episodes | ratio at 500 | final accuracy | final ratio | time to 90% (episodes) | "
              "time to 99% (episodes) | training time |",
              "|---|---|---|---|---|---|---|---|"]
@@ -249,6 +252,10 @@ def write_report(results: dict, args) -> None:
             own, theirs = last["wall_time"], at_budget(peer)[-1]["wall_time"]
             lines.append(f"- per-episode training cost no higher than sb3-tuned's ({args.episodes} episodes): "
                          f"`fast` {own:.0f} s, sb3-tuned {theirs:.0f} s: {verdict(own <= theirs)}.")
+        lines.append(f"- issue 18: {last['episodes']} episodes of `fast` in at most 2 minutes of one thread: "
+                     f"{last['wall_time']:.0f} s: {verdict(last['wall_time'] <= 120)}; at least 99.5% with a "
+                     f"path-cost ratio of at most 1.03 in its grid world: {100 * last['accuracy']:.1f}%, "
+                     f"{last['path_cost_ratio']:.3f}: {verdict(last['accuracy'] >= 0.995 and last['path_cost_ratio'] <= 1.03)}.")
     lines += ["", "![accuracy against wall time](learning.png)"]
     fragment.write("learning.md", lines)
 

@@ -1,6 +1,7 @@
 """The learner's parts: networks, TD targets, replay, ε schedule, checkpoints, policies."""
 
 import copy
+import re
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from gridnav_agent.learner import DQNLearner, LearnerSettings, linear_schedule, 
 from gridnav_agent.networks import EgoMLPQNet, MLPQNet, build_featurizer, build_network
 from gridnav_agent.policy import load_policy
 from gridnav_agent.replay import Batch, ReplayBuffer
-from gridnav_agent.presets import NetworkSpec, load_preset
+from gridnav_agent.presets import NetworkSpec, Preset, from_checkpoint, load_preset, preset_mapping
 from gridnav_agent.trainer import RunSettings, Trainer
 from gridnav_core.gridworld import GridSpec
 
@@ -245,3 +246,32 @@ def test_bad_settings_are_named():
         Trainer(RunSettings(scenario="static"))
     with pytest.raises(ValueError, match="out of range"):
         Trainer(RunSettings(obstacles=99))
+
+
+def test_the_fast_preset_trains_half_its_games_with_the_robot_s_moves_and_tests_corner_aware():
+    t = Trainer(RunSettings(episodes=10, eval_every=0, test_episodes=10, tensorboard=False))
+    assert t.spec.diagonal_past_obstacle == "collide" and t.robot_moves == "heading"
+    robot = [w.venv for w in t.worlds if w.venv.robot is not None]
+    grid = [w.venv for w in t.worlds if w.venv.robot is None]
+    assert [v.n_envs for v in robot] == [16] and [v.n_envs for v in grid] == [16]
+    assert robot[0].robot.model.aim == "heading"
+    meta = t.metadata()
+    assert meta["robot_moves"] == "heading" and meta["grid"]["diagonal_past_obstacle"] == "collide"
+    assert from_checkpoint(meta).robot_moves == "heading"   # a checkpoint's preset keeps them
+    # The run's settings override the preset's.
+    t = Trainer(RunSettings(episodes=10, eval_every=0, tensorboard=False, robot_moves="none",
+                            diagonal_past_obstacle="pass"))
+    assert t.spec.diagonal_past_obstacle == "pass" and t.robot_moves == ""
+    assert [w.venv.robot for w in t.worlds] == [None] and t.worlds[0].venv.n_envs == 32
+    with pytest.raises(ValueError, match="no moves of bridge 'sideways'"):
+        Trainer(RunSettings(episodes=10, robot_moves="sideways", tensorboard=False))
+
+
+@pytest.mark.parametrize("key, value, words", [("robot_moves_share", 0.0, "robot_moves_share must be in (0, 1]"),
+                                               ("diagonal_past_obstacle", "slide", "diagonal_past_obstacle must be"),
+                                               ("robot_moves", 3, "expected a string")])
+def test_bad_robot_settings_of_a_preset_are_named(key, value, words):
+    data = preset_mapping("fast")
+    data[key] = value
+    with pytest.raises(ValueError, match=re.escape(words)):
+        Preset.from_mapping("fast", data)

@@ -13,6 +13,7 @@ from gridnav_agent.evaluate import (TEST_SEED_OFFSET, EvalResult, by_obstacle_co
                                     summarize)
 from gridnav_core.gridworld import GridSpec
 from gridnav_sim.planner import cost_to_goal, plan
+from gridnav_sim.robot_moves import load_moves
 from gridnav_sim.world import GridWorld
 
 SPEC = GridSpec.from_config()
@@ -192,9 +193,19 @@ def test_the_command_prints_the_numbers_and_json_repeats_them_in_process(policie
     from gridnav_agent.policy import load_policy
     policy = load_policy(policies["fast"])
     torch.set_num_threads(1)
-    expected = evaluate(policy.act, SPEC, "dynamic-dynamic", 3, 0, 5 + TEST_SEED_OFFSET, 200)
+    own = GridSpec.from_config(diagonal_past_obstacle=report["diagonal_past_obstacle"])   # the policy's rule
+    expected = evaluate(policy.act, own, "dynamic-dynamic", 3, 0, 5 + TEST_SEED_OFFSET, 200)
     for key, value in expected.as_dict().items():
         assert report[key] == (None if value != value else pytest.approx(value)), key
+    # The paper's grid world, and moves as the robot makes them with a bridge, on request.
+    out = evaluate_command("--policy", policies["fast"], "--episodes", 200, "--obstacles", 3, "--seed", 5, "--json",
+                           "--rule", "pass", "--robot-moves", "heading")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert (report["diagonal_past_obstacle"], report["robot_moves"]) == ("pass", "heading")
+    expected = evaluate(policy.act, GridSpec.from_config(diagonal_past_obstacle="pass"), "dynamic-dynamic", 3, 0,
+                        5 + TEST_SEED_OFFSET, 200, robot_moves=load_moves("heading"))
+    assert report["accuracy"] == pytest.approx(expected.accuracy)
 
 
 @pytest.mark.slow
@@ -249,6 +260,8 @@ def test_bad_values_found_after_loading_are_one_line_and_exit_2(policies):
     one_error_line(evaluate_command("--policy", policies["fast"], "--obstacles", "many"), "obstacles many",
                    "an integer or 'random'")
     one_error_line(evaluate_command("--policy", policies["fast"], "--rows", 1, "--cols", 5), "1x5")
+    one_error_line(evaluate_command("--policy", policies["fast"], "--robot-moves", "sideways"),
+                   "no moves of bridge 'sideways'")
 
 
 @pytest.mark.slow
