@@ -99,7 +99,8 @@ def window_preset() -> Preset:
 def test_a_policy_trained_on_several_sizes_serves_a_size_it_never_saw(tmp_path):
     t = Trainer(RunSettings(episodes=40, eval_every=0, test_episodes=20, run_dir=str(tmp_path), tensorboard=False,
                             train_sizes=((6, 8), (10, 12))), preset=window_preset())
-    assert [w.spec.rows for w in t.worlds] == [6, 10]
+    # each size has its worlds (the fast preset's: one with the robot's moves, one with the grid world's)
+    assert sorted({w.spec.rows for w in t.worlds}) == [6, 10]
     while not t.done:
         t.train_for(5)
     path = t.finish()

@@ -275,3 +275,14 @@ def test_bad_robot_settings_of_a_preset_are_named(key, value, words):
     data[key] = value
     with pytest.raises(ValueError, match=re.escape(words)):
         Preset.from_mapping("fast", data)
+
+
+def test_a_cuda_device_without_cuda_is_named_as_such():
+    import torch
+    from gridnav_agent.devices import device_problem
+
+    assert device_problem("cpu") is None
+    assert "must be cpu, cuda or cuda:N" in device_problem("gpu")
+    if not torch.cuda.is_available():
+        problem = device_problem("cuda")
+        assert "CUDA" in problem and "use device cpu" in problem and "checkpoint" not in problem

@@ -3,7 +3,7 @@
     ros2 run gridnav_agent evaluate --policy runs/fast/policy.pt
         [--scenario dynamic-dynamic] [--obstacles random|N] [--episodes 1000] [--seed S]
         [--layout-seed L] [--rows R --cols C] [--rule pass|collide] [--robot-moves BRIDGE]
-        [--device cpu] [--json] [--trajectories DIR [--pictures K]]
+        [--device cpu] [--json] [--trajectories DIR [--pictures K]] [--onboard] [--max-obstacles M]
 
 Prints the accuracy, collision and timeout rates and the path-cost ratio, and for the random
 obstacle count the same per obstacle count. Scenario, obstacles and seeds default to what the
@@ -14,13 +14,18 @@ trainer scored its evaluations on. ``--rule`` tests in the grid world with that 
 (default: the policy's); ``--robot-moves BRIDGE`` with moves that end as the physical robot's do
 with that bridge (config/robot_moves.yaml, gridnav_sim.robot_moves), the path-cost ratio then
 against the grid world's optimum. ``--trajectories DIR`` writes pictures of K episodes (the first failures,
-up to half, and the first successes) and a contact sheet of them. Exit status: 0, or 2 with
+up to half, and the first successes) and a contact sheet of them. A policy that reads the on-board state
+(the ``onboard`` preset's) plays the on-board camera's turn, look, drive; ``--onboard`` plays an overhead
+policy through the same sequence with every cell known (the full-knowledge reference). ``--max-obstacles M``
+draws the random column's counts from 1..M (24: three times the paper's density; default: what the policy
+was trained on). Exit status: 0, or 2 with
 one line for a bad option, a missing or unreadable policy, or an arena the policy cannot serve.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -31,7 +36,7 @@ from gridnav_core import config as gconfig
 from gridnav_core.gridworld import DIAGONAL_RULES, SCENARIOS, GridSpec
 
 from .checkpoint import CheckpointError
-from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, summarize
+from .evaluate import TEST_SEED_OFFSET, Episodes, by_obstacle_count, play, play_onboard, summarize
 
 DEFAULT_PICTURES = 16
 SHEET_COLUMNS = 4
@@ -60,6 +65,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="moves end as the physical robot's do with this bridge (heading, cell_centre)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    ap.add_argument("--onboard", action="store_true", help="play turn, look, drive (an on-board policy always "
+                    "does; an overhead one then plays it knowing every cell)")
+    ap.add_argument("--max-obstacles", type=int, dest="max_obstacles", metavar="M",
+                    help="the random column draws 1..M obstacles (default: the policy's training range)")
     ap.add_argument("--trajectories", metavar="DIR", help="write trajectory pictures and a contact sheet here")
     ap.add_argument("--pictures", type=int, metavar="K", help=f"episodes to draw (default {DEFAULT_PICTURES})")
     # ros2 run may hand over --ros-args; this command takes no ROS arguments.
@@ -72,6 +81,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error("--pictures needs --trajectories DIR")
     if args.pictures is not None and args.pictures < 1:
         ap.error("--pictures must be at least 1")
+    if args.max_obstacles is not None and args.max_obstacles < 1:
+        ap.error("--max-obstacles must be at least 1")
     if not (args.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", args.device)):
         ap.error(f"--device must be cpu, cuda or cuda:N, got {args.device!r}")
     return args
@@ -90,6 +101,17 @@ def arena_for(args, metadata: dict) -> GridSpec:
             spec.validate()
     except gconfig.ConfigError as exc:
         raise EvaluateError(f"cannot test on a {args.rows}x{args.cols} arena: {exc}") from None
+    top = args.max_obstacles
+    trained = metadata.get("random_obstacles")
+    if top is None and isinstance(trained, list) and len(trained) == 2 and (rows, cols) == (
+            int(grid.get("rows", 0)), int(grid.get("cols", 0))):
+        top = int(trained[1])
+    if top is not None and top != spec.random_obstacles[1]:
+        spec = dataclasses.replace(spec, random_obstacles=(spec.random_obstacles[0], top))
+        try:
+            spec.validate()
+        except gconfig.ConfigError as exc:
+            raise EvaluateError(f"--max-obstacles {top}: {exc}") from None
     return spec
 
 
@@ -115,8 +137,11 @@ def run(args) -> dict:
 
     from .policy import load_policy
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise EvaluateError(f"--device {args.device} asked for but CUDA is not available here")
+    from .devices import device_problem
+
+    problem = device_problem(args.device)
+    if problem:
+        raise EvaluateError(f"--{problem}")
     torch.set_num_threads(1)   # as the trainer: batches of 1000 states need no more, and the cores are shared
     policy = load_policy(args.policy, args.device)
     meta = policy.metadata
@@ -147,8 +172,15 @@ def run(args) -> dict:
             moves = load_moves(args.robot_moves)
         except gconfig.ConfigError as exc:
             raise EvaluateError(str(exc)) from None
-    episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes,
-                    robot_moves=moves)
+    onboard = args.onboard or policy.state == "onboard"
+    if onboard and moves is not None:
+        raise EvaluateError("--robot-moves plays the overhead grid world; it cannot be combined with turn, look, drive")
+    if onboard:
+        episodes = play_onboard(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes,
+                                state=policy.state)
+    else:
+        episodes = play(act, spec, scenario, obstacles, layout_seed, seed + TEST_SEED_OFFSET, args.episodes,
+                        robot_moves=moves)
     result = summarize(episodes)
     report = {
         "policy": str(args.policy),
@@ -159,6 +191,8 @@ def run(args) -> dict:
         "max_steps": spec.max_steps, "random_obstacles": list(spec.random_obstacles),
         "diagonal_past_obstacle": spec.diagonal_past_obstacle, "robot_moves": args.robot_moves,
         "trained_with_robot_moves": meta.get("robot_moves"),
+        "state": policy.state, "onboard": onboard,
+        "turns_per_episode": float(episodes.turns.mean()) if onboard else None,
         "seed": seed, "episode_seed": seed + TEST_SEED_OFFSET, "layout_seed": layout_seed,
         **result.as_dict(),
         "successes": int(episodes.success.sum()),
@@ -191,7 +225,10 @@ def write_trajectories(episodes: Episodes, folder: Path, k: int, title: str) -> 
             cells = episodes.path_cells(i)
             bumps = sum(here == there for here, there in zip(cells, cells[1:]))   # a move into the wall stays put
             visited = len(set(cells))
-            subtitle = (plural(episodes.moves[i], "move") + (f" ({bumps} into the wall)" if bumps else "")
+            turns = getattr(episodes, "turns", None)   # on-board episodes: steps are turns and drives
+            steps = (plural(episodes.moves[i], "step") + f" ({plural(turns[i], 'turn')})" if turns is not None
+                     else plural(episodes.moves[i], "move"))
+            subtitle = (steps + (f" ({bumps} into the wall)" if bumps else "")
                         + (f" over {visited} cells" if visited < len(cells) - bumps else "")
                         + f", cost {episodes.cost[i]:.2f} (optimal {episodes.optimal_cost[i]:.2f}), "
                         + plural(len(obstacles), "obstacle"))
@@ -225,9 +262,12 @@ def text_report(r: dict) -> str:
              f"{t['scenario']}, obstacles {t['obstacles']}, {t['rows']}x{t['cols']} arena",
              f"test: {r['episodes']} episodes of {r['scenario']}, obstacles {r['obstacles']}, {r['rows']}x{r['cols']} "
              f"arena (step limit {r['max_steps']}), episode seed {r['episode_seed']} = {r['seed']} + "
-             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}; diagonal rule "
+             f"{TEST_SEED_OFFSET} (never used in training), layout seed {r['layout_seed']}, obstacles drawn from "
+             f"{r['random_obstacles'][0]}..{r['random_obstacles'][1]} where random; diagonal rule "
              f"{r['diagonal_past_obstacle']}; moves "
-             + (f"as the physical robot's with bridge {r['robot_moves']}" if r["robot_moves"] else "of the grid world"),
+             + (f"as the physical robot's with bridge {r['robot_moves']}" if r["robot_moves"] else "of the grid world")
+             + (f"; on-board camera, turn-look-drive ({'what the camera revealed' if r['state'] == 'onboard' else 'every cell known'}), "
+                f"{r['turns_per_episode']:.2f} turns per episode" if r["onboard"] else ""),
              f"  accuracy         {percent(r['accuracy'])}",
              f"  collision rate   {percent(r['collision_rate'])}",
              f"  timeout rate     {percent(r['timeout_rate'])}",

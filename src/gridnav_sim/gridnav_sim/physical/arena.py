@@ -198,6 +198,7 @@ class ContinuousArena(Arena):
         super().__init__(spec)
         self.world = world
         self.label = world.name
+        self.mode = "serial"
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         robot_seed, place_seed = root.spawn(2)
         self.robot = DiffDriveRobot(world.robot, world.motion, world.cell_size_m, seed=robot_seed,
@@ -243,12 +244,20 @@ class ContinuousArena(Arena):
         self._contact_command: str | None = None
 
     def command(self, t: float, name: str) -> None:
-        """A motor command that arrived at wall time ``t``."""
+        """A motor command that arrived at wall time ``t``.
+
+        The byte already in force, again (the bridge's resend for a firmware with a command
+        timeout), changes nothing: the firmware sets the same motor outputs, and the move is
+        the same move.
+        """
+        repeat = name == self._last_received and name != "stop"
         self._last_received = name
         if self.done:
             return
         if self._hold:
             self._hold = name != "stop"
+            return
+        if repeat:
             return
         self.robot.command(t, name)
 
@@ -280,6 +289,9 @@ class ContinuousArena(Arena):
     def shown_pose(self) -> Pose:
         """The pose to draw: the robot's, or after a goal or a collision the pose nudged past the line or into the hit cell."""
         return self._shown if self._shown is not None else self.robot.pose
+
+    def path_so_far(self) -> float:
+        return self._path()
 
     # ----------------------------------------------------------------- inner
     def _path(self) -> float:
