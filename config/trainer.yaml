@@ -20,7 +20,10 @@
     resume: ""                  # checkpoint to continue from; "auto" = run_dir/checkpoints/latest.pt
     tensorboard: true           # write TensorBoard events under run_dir/tensorboard
     progress_interval: 1.0      # seconds between progress messages on /trainer/progress
-    diagonal_past_obstacle: ""  # pass | collide: may a diagonal pass an obstacle's corner? "" = gridnav.yaml's (pass)
+    diagonal_past_obstacle: ""  # pass | collide: may a diagonal pass an obstacle's corner? "" = the preset's, else
+                                # gridnav.yaml's (pass)
+    robot_moves: ""             # heading | cell_centre: train with moves that end as the physical robot's do with
+                                # that bridge (config/robot_moves.yaml); "" = the preset's; none = grid-world moves
     max_obstacles: 0            # obstacles=random draws 1..max_obstacles; 0 = gridnav.yaml's (8); 24 = three
                                 # times the paper's density (the onboard preset's training: docs/results/onboard.md)
     train_sizes: ""             # arenas to train on, "6x8,8x10,..." (rows x cols); "" = gridnav.yaml's only.

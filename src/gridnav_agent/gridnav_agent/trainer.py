@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from gridnav_core.gridworld import GridSpec
+from gridnav_sim.robot_moves import load_moves
 from gridnav_core.onboard import OnboardLayout
 from gridnav_sim.vector import VectorGridWorld
 
@@ -60,7 +61,8 @@ class RunSettings:
     run_dir: str | None = None
     resume: str = ""              # checkpoint to continue from ("" = fresh start)
     tensorboard: bool = True
-    diagonal_past_obstacle: str = ""  # pass | collide; "" = config/gridnav.yaml's
+    diagonal_past_obstacle: str = ""  # pass | collide; "" = the preset's, else config/gridnav.yaml's
+    robot_moves: str = ""             # a bridge of config/robot_moves.yaml; "" = the preset's; "none": grid moves
     checkpoint_every_s: float = 30.0  # seconds between saves of checkpoints/latest.pt, besides evaluations
     # Arenas to train on, as (rows, cols): () = the configured arena only. Each gets the preset's
     # n_envs games side by side; a network whose weights serve any arena (ego_window) is needed.
@@ -128,8 +130,9 @@ class Progress:
 class Trainer:
     def __init__(self, run: RunSettings, preset: Preset | None = None, spec: GridSpec | None = None):
         self.run = run
-        rule = {"diagonal_past_obstacle": run.diagonal_past_obstacle} if run.diagonal_past_obstacle else {}
-        self.spec = spec or GridSpec.from_config(**rule)
+        self.preset = p = preset if preset is not None else load_preset(run.preset)
+        rule = run.diagonal_past_obstacle or p.diagonal_past_obstacle
+        self.spec = spec or GridSpec.from_config(**({"diagonal_past_obstacle": rule} if rule else {}))
         if run.max_obstacles:
             self.spec = dataclasses.replace(self.spec, random_obstacles=(self.spec.random_obstacles[0],
                                                                          run.max_obstacles))
@@ -139,7 +142,13 @@ class Trainer:
                 raise ValueError(f"max_obstacles {run.max_obstacles}: {exc}") from None
         self.spec.check_scenario(run.scenario, run.obstacles)
         run.check()
-        self.preset = p = preset if preset is not None else load_preset(run.preset)
+        # The training games' moves: the grid world's, or as the physical robot ends them (tests stay
+        # in the grid world of self.spec).
+        self.robot_moves = run.robot_moves or p.robot_moves
+        self.robot_moves = "" if self.robot_moves == "none" else self.robot_moves
+        self._move_model = load_moves(self.robot_moves) if self.robot_moves else None
+        if self._move_model is not None and p.all_actions:
+            raise ValueError("all_actions learns the grid world's own outcomes; it cannot train with robot_moves")
         torch.set_num_threads(run.threads)
         torch.manual_seed(run.seed)
         self.rng = np.random.default_rng(run.seed)
@@ -148,6 +157,8 @@ class Trainer:
         # An on-board network learns where it acts: in the on-board world (turn, look, drive).
         self.onboard = p.network.state == "onboard"
         self.camera = None
+        if self.onboard and self._move_model is not None:
+            raise ValueError("robot_moves plays the overhead grid world; an on-board preset trains in turn, look, drive")
         if self.onboard:
             from gridnav_sim.visibility import OnboardCamera
             self.camera = OnboardCamera.from_config()
@@ -210,10 +221,17 @@ class Trainer:
                 from gridnav_sim.onboard import OnboardWorld
                 venv = OnboardWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
                                     layout_seed=self.run.layout_seed, episode_seed=seed, camera=self.camera)
-            else:
-                venv = VectorGridWorld(spec, self.n_envs, self.run.scenario, self.run.obstacles,
-                                       layout_seed=self.run.layout_seed, episode_seed=seed)
-            self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
+                self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
+                continue
+            # With robot moves, robot_moves_share of the games move as the robot does, the rest as the
+            # grid world does (a stream of their own).
+            robot = round(self.preset.robot_moves_share * self.n_envs) if self._move_model is not None else 0
+            for n, moves, stream in ((robot, self._move_model, seed), (self.n_envs - robot, None, [*base, 6007, i])):
+                if n == 0:
+                    continue
+                venv = VectorGridWorld(spec, n, self.run.scenario, self.run.obstacles, layout_seed=self.run.layout_seed,
+                                       episode_seed=stream, robot_moves=moves)
+                self.worlds.append(World(spec, venv, build_featurizer(self.preset.network, spec)))
 
     def act(self, inputs: np.ndarray, epsilon: float) -> np.ndarray:
         actions = self.learner.greedy(inputs)
@@ -311,10 +329,10 @@ class Trainer:
                 if not self.preset.all_actions:   # (with all_actions, this move is among those stored)
                     self._store(world, obs, x, actions, reward, next_obs, res.terminated)
                 world.obs = res.obs
-                self.steps += self.n_envs
+                self.steps += world.venv.n_envs
                 self.episodes += len(res.done_index)
             if len(self.buffer) >= starts:
-                self._update_credit += p.updates_per_step_at(self.episodes) * self.n_envs * len(self.worlds)
+                self._update_credit += p.updates_per_step_at(self.episodes) * sum(w.venv.n_envs for w in self.worlds)
                 while self._update_credit >= 1.0:
                     self.losses.append(self.learner.update(self.buffer.sample(batch)))
                     self._update_credit -= 1.0
@@ -406,6 +424,7 @@ class Trainer:
             "preset": self.preset.name, "network": self.preset.network.to_dict(),
             "network_shape": describe(self.preset.network, self.spec),
             "grid": grid_metadata(self.spec), "trained_on": [list(size) for size in self.sizes],
+            "robot_moves": self.robot_moves or None,
             "state": self.preset.network.state, "random_obstacles": list(self.spec.random_obstacles),
             **({"onboard_camera": dataclasses.asdict(self.camera)} if self.camera else {}),
             "config": self.preset.config_dict(),
