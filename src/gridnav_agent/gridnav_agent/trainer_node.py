@@ -21,9 +21,10 @@ from std_msgs.msg import String
 
 from gridnav_core import interfaces as ifc
 from gridnav_core import node as plumbing
+from gridnav_core.gridworld import GridSpec
 
-from .checkpoint import CheckpointError, CheckpointWriteError
-from .trainer import RunSettings, Trainer
+from .presets import load_preset
+from .run_settings import RunSettings
 
 DESCRIPTIONS = {
     "scenario": "fixed-fixed | fixed-dynamic | dynamic-dynamic (Tables II, III, IV)",
@@ -82,6 +83,15 @@ class TrainerNode(Node):
                           checkpoint_every_s=p.checkpoint_every_s, train_sizes=parse_sizes(p.train_sizes),
                           max_obstacles=p.max_obstacles)
         try:
+            # The checks that need no torch first: a bad parameter is one line before torch loads (seconds).
+            run.check()
+            load_preset(run.preset)
+            GridSpec.from_config().check_scenario(run.scenario, run.obstacles)
+        except ValueError as exc:
+            raise plumbing.ParameterError(str(exc)) from exc
+        from .checkpoint import CheckpointError
+        from .trainer import Trainer
+        try:
             self.trainer = Trainer(run)
         except (ValueError, CheckpointError) as exc:
             raise plumbing.ParameterError(str(exc)) from exc
@@ -102,6 +112,7 @@ class TrainerNode(Node):
 
     def work(self) -> bool:
         """One slice of training; False once the budget is spent, or when the run dir cannot be written."""
+        from .checkpoint import CheckpointWriteError
         try:
             return self._work()
         except CheckpointWriteError as exc:
@@ -146,6 +157,7 @@ class TrainerNode(Node):
         self.publisher.publish(String(data=json.dumps(payload)))
 
     def close(self) -> None:
+        from .checkpoint import CheckpointWriteError
         if self._bar is not None:
             self._bar.close()
         if not self.trainer.done and self.trainer.run_dir and not self._write_failed:
