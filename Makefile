@@ -1,6 +1,8 @@
 # gridnav: the two commands of the README, plus benchmarks.
 #   make run    set up .venv if needed, then run the main job
 #   make test   set up .venv if needed, then run the whole test suite
+#   make test-long  the long end-to-end checks (test_long/: a fleet measurement, a transfer run,
+#               a recorded session replayed, Ctrl-C of the experiment commands)
 #   make test-ray  also install Ray (requirements-ray.txt), then run the Ray test (test_ray/)
 #   make test-console  also install Chromium (apt) and Selenium (requirements-console.txt), then
 #                  run the lab console's browser test (test_console/)
@@ -17,7 +19,7 @@ ROOF   := gridnav_bringup
 SETUPS := $(foreach p,$(PKGS) $(ROOF),src/$(p)/setup.py src/$(p)/package.xml)
 STAMP  := $(VENV)/.gridnav-installed
 
-.PHONY: run test test-ray test-console bench setup clean
+.PHONY: run test test-long test-ray test-console bench setup clean
 
 setup: $(STAMP)
 
@@ -37,6 +39,11 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# The long end-to-end checks: outside pytest.ini's testpaths, so `make test` keeps within its
+# 15 minutes; .ci/run calls this target too.
+test-long: $(STAMP)
+	$(PY) -m pytest test_long
 
 # Ray is optional (reproduce --backend ray): its test is outside pytest.ini's testpaths.
 test-ray: $(STAMP)

@@ -4,7 +4,8 @@
 # robot's own view: one geometry for both. Units in every name, as in arena.yaml.
 #
 # Metric scale: the cell size and the obstacle blocks' side are the physical
-# arena's, config/arena.yaml (arena.cell_size_m, obstacle_side_m); they are not
+# arena's: config/gridnav.yaml's arena.cell_size_m and config/arena.yaml's
+# obstacle_side_m; they are not
 # repeated here. docs/sim.md, "The on-board camera", states the visibility rule
 # these numbers feed.
 #

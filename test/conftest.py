@@ -1,25 +1,3 @@
-"""Shared fixtures: a fresh ROS domain and a probe node for integration tests."""
+"""Shared fixtures: a fresh ROS domain and a probe node for integration tests (harness_fixtures)."""
 
-import pytest
-
-from launch_harness import Probe, kill_leftovers, release_domains, unique_domain_id
-
-
-@pytest.fixture(autouse=True)
-def no_leftover_processes():
-    """Whatever a test started as a NodeProcess is gone after it, passed or failed, and the
-    ROS domains it claimed are free again."""
-    yield
-    kill_leftovers()
-    release_domains()
-
-
-@pytest.fixture
-def domain_id():
-    return unique_domain_id()
-
-
-@pytest.fixture
-def probe(domain_id):
-    with Probe(domain_id) as p:
-        yield p
+from harness_fixtures import domain_id, no_leftover_processes, probe  # noqa: F401 (fixtures)

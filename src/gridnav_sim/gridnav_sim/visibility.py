@@ -44,6 +44,8 @@ import numpy as np
 from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
 
+from .physical.robot import arena_cell_size_m
+
 ONBOARD_FILE = "onboard.yaml"
 ARENA_FILE = "arena.yaml"
 _EPS = 1e-9
@@ -85,7 +87,8 @@ class OnboardCamera:
 
     @classmethod
     def from_config(cls, onboard: Mapping | None = None, arena: Mapping | None = None, **overrides) -> "OnboardCamera":
-        """Read ``config/onboard.yaml``'s camera and block height and ``config/arena.yaml``'s scale;
+        """Read ``config/onboard.yaml``'s camera and block height, ``config/arena.yaml``'s block side and
+        ``config/gridnav.yaml``'s cell size;
         ``overrides`` replace fields."""
         onboard = _config.load(ONBOARD_FILE) if onboard is None else onboard
         arena = _config.load(ARENA_FILE) if arena is None else arena
@@ -97,9 +100,11 @@ class OnboardCamera:
         if unknown or missing:
             raise _config.ConfigError(f"{ONBOARD_FILE} camera: unknown keys {unknown}, missing keys {missing}")
         try:
-            scale = {k: arena["arena"][k] for k in ("cell_size_m", "obstacle_side_m")}
-        except (KeyError, TypeError) as exc:
-            raise _config.ConfigError(f"{ARENA_FILE} has no arena.{exc.args[0] if exc.args else exc}") from None
+            scale = {"obstacle_side_m": arena["arena"]["obstacle_side_m"]}
+        except (KeyError, TypeError):
+            raise _config.ConfigError(f"{ARENA_FILE} has no arena.obstacle_side_m") from None
+        # The one cell size the sim and perception share: config/gridnav.yaml's.
+        scale["cell_size_m"] = arena_cell_size_m(arena)
         if "obstacle_height_m" not in overrides:
             try:
                 scale["obstacle_height_m"] = onboard["scene"]["obstacle_height_m"]
