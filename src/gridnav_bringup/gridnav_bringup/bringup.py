@@ -770,6 +770,9 @@ class Bringup:
         elif "cost" in record:
             cost, optimal = record.get("cost", float("nan")), record.get("optimal_cost", float("nan"))
             text += f", cost {cost:.2f} (optimal {optimal:.2f})"
+        if record.get("pose_error_cells") is not None:   # the on-board graph: the mapper's estimate against the truth
+            text += (f"; pose error {record['pose_error_cells']:.2f} cells at the last rest (max "
+                     f"{record['pose_error_max_cells']:.2f}, heading max {record['heading_error_max_deg']:.1f} deg)")
         self.say(text)
 
     def _on_signal(self, signum, frame) -> None:
@@ -830,6 +833,12 @@ class Bringup:
                                                                  {"success", "collision", "timeout"})
             parts = ", ".join(f"{outcomes.count(o)} {o}" for o in kinds)
             self.say(f"{len(outcomes)} episodes: {parts}")
+            errors = [e for e in self.episodes if e.get("pose_error_cells") is not None]
+            if errors:
+                self.say(f"final pose error {errors[-1]['pose_error_cells']:.2f} cells (the mapper's estimate at the "
+                         f"last rest against the sim's truth; max over the episodes "
+                         f"{max(e['pose_error_max_cells'] for e in errors):.2f} cells, heading "
+                         f"{max(e['heading_error_max_deg'] for e in errors):.1f} deg)")
         for child in self.children:
             beat = child.heartbeat
             if beat is not None and beat.beats:

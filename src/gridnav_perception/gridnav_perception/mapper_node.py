@@ -56,7 +56,7 @@ class MapperNode(Node):
         self._initial: tuple[Pose, float] | None = None
         self._moves: list[tuple[str, float]] = []
         self._observation: OccupancyGrid | None = None
-        self.status: str | None = None
+        self.bridge_status: str | None = None
         self.started_at: float | None = None     # ROS seconds of the latest initial pose
         self.moved_at: float | None = None       # ROS seconds the latest applied move ended
         self.look_due = False
@@ -92,7 +92,7 @@ class MapperNode(Node):
         self._observation = msg
 
     def _on_status(self, msg: String) -> None:
-        self.status = msg.data
+        self.bridge_status = msg.data
 
     # -------------------------------------------------------------- the timer: act
     def _on_tick(self) -> None:
@@ -132,7 +132,7 @@ class MapperNode(Node):
                       "ignored", True)
             return
         stamp = _seconds(msg.header.stamp)
-        if self.status == ifc.FIREBIRD_MOVING or self.moved_at is None or stamp < self.moved_at + self.settings.settle_s:
+        if self.bridge_status == ifc.FIREBIRD_MOVING or self.moved_at is None or stamp < self.moved_at + self.settings.settle_s:
             return   # a frame of the robot in motion, or from before the last move ended
         if self.look_due:
             labels = np.frombuffer(bytes(msg.data), dtype=np.int8)
