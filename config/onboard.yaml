@@ -86,6 +86,9 @@ mapper:
   search_deg: 8.0
   search_step_deg: 2.0
   min_gain: 20
+  # Samples this close to the arena's edge (cells) are not scored: the end
+  # line's dark tape and the edge's blended pixels are neither board nor border.
+  edge_margin_cells: 0.12
   # A look is the first observation whose frame was taken at least this long
   # after the last move ended (the frame then shows the robot at rest).
   settle_s: 0.05

@@ -49,6 +49,7 @@ class MapperSettings:
     search_deg: float
     search_step_deg: float
     min_gain: int
+    edge_margin_cells: float
     settle_s: float
     diagnostics_period_s: float
     log_throttle_s: float
@@ -71,7 +72,7 @@ class MapperSettings:
         missing = sorted(set(names) - set(raw))
         if unknown or missing:
             raise _config.ConfigError(f"{ONBOARD_FILE} mapper: unknown keys {unknown}, missing keys {missing}")
-        for name in ("search_cells", "search_deg", "min_gain", "settle_s"):
+        for name in ("search_cells", "search_deg", "min_gain", "settle_s", "edge_margin_cells"):
             value = raw[name]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise _config.ConfigError(f"{ONBOARD_FILE} mapper.{name} must be a number >= 0, got {value!r}")
@@ -233,6 +234,9 @@ class Mapper:
         outside = (wx < 0) | (wx >= cols) | (wy < 0) | (wy >= rows)
         out[outside] = OCCUPIED
         inside = ~outside
+        e = self.s.edge_margin_cells
+        near_edge = (wx > -e) & (wx < e) | (wx > cols - e) & (wx < cols + e) | \
+            (wy > -e) & (wy < e) | (wy > rows - e) & (wy < rows + e)
         r = np.clip(np.floor(wy).astype(np.int64), 0, rows - 1)
         c = np.clip(np.floor(wx).astype(np.int64), 0, cols - 1)
         k = self.known[r, c]
@@ -240,6 +244,7 @@ class Mapper:
         half = self.s.obstacle_side_m / self.s.cell_size_m / 2
         on_block = (np.abs(wx - c - 0.5) <= half) & (np.abs(wy - r - 0.5) <= half)
         out[inside & (k == OCCUPIED) & on_block] = OCCUPIED
+        out[near_edge] = UNSEEN
         return out
 
     def _best_offset(self, labels: np.ndarray) -> tuple[float, float, float]:

@@ -47,16 +47,37 @@ def camera_info_message(info: dict, frame_id: str = FRAME_ID) -> CameraInfo:
     return msg
 
 
-class OnboardView:
-    def __init__(self, node, spec: GridSpec):
-        self.node, self.spec = node, spec
-        self.camera = OnboardCamera.from_config()
+class OnboardRenderer:
+    """The robot's own view (no ROS): RGB frames of config/onboard.yaml's camera on a robot at a pose."""
+
+    def __init__(self, spec: GridSpec, camera: OnboardCamera | None = None):
+        self.spec = spec
+        self.camera = camera or OnboardCamera.from_config()
         c, style = self.camera, RenderStyle.from_config()
         self.lens = Lens.from_hfov(c.width_px, c.height_px, c.hfov_deg)
         overhead = OverheadView.from_config().camera(spec, c.cell_size_m, style.width, style.height, style.margin_px)
         self.renderer = SceneRenderer(spec, overhead, c.cell_size_m, style,
                                       SceneStyle.from_config(obstacle_height_m=c.obstacle_height_m))
-        info = self._camera(0.5, 0.5, 0.0).camera_info(FRAME_ID)
+
+    def pinhole(self, x: float, y: float, heading: float) -> PinholeCamera:
+        c, m = self.camera, self.camera.cell_size_m
+        return PinholeCamera.on_robot(self.lens, x * m, y * m, heading, height_m=c.height_m, ahead_m=c.ahead_m,
+                                      pitch_deg=c.tilt_deg)
+
+    def camera_info(self) -> dict:
+        """The intrinsics as camera_info_manager writes them (the same from every pose)."""
+        return self.pinhole(0.5, 0.5, 0.0).camera_info(FRAME_ID)
+
+    def render(self, x: float, y: float, heading: float, obstacles) -> np.ndarray:
+        """(H, W, 3) RGB: what the camera of a robot centred at (x, y) cells facing ``heading`` sees."""
+        return self.renderer.render(x, y, heading, obstacles, camera=self.pinhole(x, y, heading), draw_robot=False)
+
+
+class OnboardView:
+    def __init__(self, node, spec: GridSpec):
+        self.node, self.spec = node, spec
+        self.view = OnboardRenderer(spec)
+        info = self.view.camera_info()
         pub_info = node.create_publisher(CameraInfo, ifc.ONBOARD_CAMERA_INFO.name, ifc.ONBOARD_CAMERA_INFO.pub_qos())
         pub_info.publish(camera_info_message(info))
         self.pub_initial = node.create_publisher(Pose2D, ifc.INITIAL_POSE.name, ifc.INITIAL_POSE.pub_qos())
@@ -70,11 +91,6 @@ class OnboardView:
         self.max_error_cells = 0.0   # over the run
         self._closed = False
 
-    def _camera(self, x: float, y: float, heading: float) -> PinholeCamera:
-        c, m = self.camera, self.camera.cell_size_m
-        return PinholeCamera.on_robot(self.lens, x * m, y * m, heading, height_m=c.height_m, ahead_m=c.ahead_m,
-                                      pitch_deg=c.tilt_deg)
-
     # ------------------------------------------------------------------ frames
     def render(self, pose, obstacles, stamp, pub) -> bool:
         """Start rendering the view from ``pose`` on the frame thread; False when one is still under way."""
@@ -86,7 +102,7 @@ class OnboardView:
 
     def _render(self, x, y, heading, obstacles, stamp, pub) -> None:
         try:
-            rgb = self.renderer.render(x, y, heading, obstacles, camera=self._camera(x, y, heading), draw_robot=False)
+            rgb = self.view.render(x, y, heading, obstacles)
             msg = Image()
             msg.header.stamp = stamp.to_msg()
             msg.header.frame_id = FRAME_ID
