@@ -20,6 +20,10 @@ the poses before and after it, more than 90 degrees from the heading it drove on
 During a move the motion byte in force is written again every ``resend_period``, so a
 firmware with a command timeout keeps a healthy move going and stops a stalled one.
 
+Each executed move (and the played part of one cut short) goes out on ``firebird/move`` (JSON:
+the turn, the cells driven, when), for a mapper's dead reckoning. With ``turn_look_drive`` (the
+on-board graph) an action the robot does not face only turns it; one it faces drives.
+
 Callbacks only store. One motion timer plays the plan of the current move
 (:class:`~gridnav_firebird.motion.PlanRun`) byte by byte at its times; a
 tick timer runs the watchdog and reads the firmware's echo; a reconnect

@@ -22,6 +22,11 @@ episode. ``sim/pose`` and ``sim/grid_state`` are the ground truth of each
 frame, for tests only: the pose as drawn, and the state of the cell that holds
 its centre.
 
+With ``camera: onboard`` (serial mode) the frames are the robot's own forward camera instead, on
+``onboard/image_raw`` with ``onboard/camera_info``; each episode's start goes out on
+``initial_pose`` and the mapper's ``robot_pose`` is held against the truth
+(:mod:`gridnav_sim.onboard_view`).
+
 Callbacks only store (the action, a refusal); timers act. The reset service
 acts at once, since it must answer with the new episode.
 """
