@@ -173,6 +173,10 @@ def test_the_on_board_state_is_what_the_mapper_knows(perception):
     assert {SPEC.cell(i) for i in np.flatnonzero(seen)} == {(6, 4), (5, 4), (5, 3)}
     data = mapper.occupancy()                            # frame 'arena': map row 0 is the start side
     assert data[(SPEC.rows - 1 - 5) * SPEC.cols + 4] == OCCUPIED and data[0] == -1
+    # whatever a look says is there, no block stands on the goal row (the arena's shape)
+    mapper.start(Pose(4.5, 2.5, 0.0))
+    mapper.look(np.full(len(mapper.samples), OCCUPIED, np.int8), correct=False)
+    assert mapper.known[1, 4] == OCCUPIED and not (mapper.known[0] == OCCUPIED).any()
 
 
 def test_moves_are_read_from_the_bridge_s_json_or_refused_in_a_sentence():

@@ -16,7 +16,8 @@ from what the camera shows, then the look is **fused** into the map.
   dead-reckoned one: the border, obstacles seen again and floor seen
   again pull the pose back; with nothing known in view, the pose stays as reckoned.
 - **Map**: a cell is labelled by the sample nearest its centre (latest look wins); cells the
-  robot stood on are free. ``-1`` unknown, ``0`` free, ``100`` obstacle.
+  robot stood on are free; the goal row holds no block (the arena's shape), so nothing seen there
+  is taken for one. ``-1`` unknown, ``0`` free, ``100`` obstacle.
 
 :meth:`Mapper.state` is the on-board state (gridnav_core.onboard, rows x cols x 4) that the
 agent reads: the robot's cell, the goal row, the obstacles seen and ``unseen``.
@@ -278,6 +279,10 @@ class Mapper:
         local = robot_frame(self.pose, self._centres[:, 0], self._centres[:, 1], self.s.cell_size_m)
         idx = self.grid.index(local)
         lab = np.where(idx >= 0, labels[np.maximum(idx, 0)], UNSEEN)
+        # No block stands on the goal row (the arena's shape, as its border): something seen there is
+        # a misplaced look (the border or the end line's tape under a pose that is off), not a block.
+        goal = slice(self.spec.goal_row * self.spec.cols, (self.spec.goal_row + 1) * self.spec.cols)
+        lab[goal] = np.where(lab[goal] == OCCUPIED, UNSEEN, lab[goal])
         flat_known, flat_seen = self.known.reshape(-1), self.seen.reshape(-1)
         have = lab != UNSEEN
         flat_known[have] = lab[have]
