@@ -96,3 +96,20 @@ def test_onboard_refuses_what_it_cannot_go_with_in_one_line(capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert words in err[-1], err
+
+
+def test_onboard_plans_its_graph_and_says_how_to_train_its_policy(tmp_path):
+    from gridnav_bringup.bringup import BringupError, load_file, plan_graph
+
+    (tmp_path / "p.pt").write_bytes(b"")
+    args = parse_args(["--onboard", "--policy", str(tmp_path / "p.pt")])
+    nodes, settings = plan_graph(args, load_file(args)[1], load_file(args)[0], tmp_path)
+    by_name = {n["name"]: n for n in nodes}
+    assert list(by_name) == ["sim", "onboard_perception", "mapper", "agent", "firebird_bridge"]
+    assert by_name["sim"]["parameters"]["camera"] == "onboard" and settings["mode"] == "serial"
+    assert by_name["firebird_bridge"]["parameters"]["turn_look_drive"] is True
+    assert by_name["agent"]["parameters"]["state"] == "onboard"
+    assert by_name["agent"]["record_first"] == ["action", "move_done", "onboard/grid_state", "onboard/image_raw"]
+    args = parse_args(["--onboard"])
+    with pytest.raises(BringupError, match=r"(?s)no trained policy.*train an onboard policy first.*preset:=onboard"):
+        plan_graph(args, load_file(args)[1], load_file(args)[0], tmp_path)
