@@ -69,7 +69,7 @@ import numpy as np
 
 from gridnav_core.gridworld import GridSpec
 
-from .extractor import ColourRange, GridExtractor, _pixels_to_cells, floor_level
+from .extractor import ColourRange, GridExtractor, floor_level
 from .settings import HUE_MAX
 
 Cell = tuple[int, int]
@@ -324,11 +324,11 @@ def _check_bare_floor(extractor: GridExtractor, cells: np.ndarray, bare: list[Ce
 
 
 def _window(extractor: GridExtractor, frame: np.ndarray, x0: float, y0: float, size_cells: float):
-    """A square of the floor, ``size_cells`` wide from cell coordinates (x0, y0), at the pose patch's scale,
-    in HSV; black beyond the frame."""
+    """A square ``size_cells`` wide from cell coordinates (x0, y0), at the pose patch's scale, as the extractor's
+    pose patch sees it (calibrated: on the marker plate's plane), in HSV; black beyond the frame."""
     p = extractor.config.pose_pixels_per_cell
     n = int(math.ceil(size_cells * p))
-    bgr = cv2.warpPerspective(frame, extractor.cell_to_image @ _pixels_to_cells(p, x0, y0), (n, n),
+    bgr = cv2.warpPerspective(frame, extractor.geometry.patch_map(x0, y0, p, n), (n, n),
                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
                               borderValue=0)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .extractor import Detection, GridExtractor, _pixels_to_cells, floor_level
+from .extractor import Detection, GridExtractor, floor_level
 from .settings import HUE_MAX
 
 HUE_MODULUS = HUE_MAX + 1
@@ -145,7 +145,7 @@ def _pose_patch(extractor: GridExtractor, frame: np.ndarray, detection: Detectio
     half = extractor._patch_half
     x0, y0 = detection.pose.x - half, detection.pose.y - half
     frame, to_hsv = extractor._readable(frame)
-    bgr = cv2.warpPerspective(frame, extractor.cell_to_image @ _pixels_to_cells(p, x0, y0),
+    bgr = cv2.warpPerspective(frame, extractor.geometry.patch_map(x0, y0, p, extractor._patch_px),
                               (extractor._patch_px, extractor._patch_px), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return cv2.cvtColor(bgr, to_hsv), x0, y0
