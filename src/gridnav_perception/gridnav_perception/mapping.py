@@ -33,7 +33,7 @@ from typing import Mapping
 import numpy as np
 
 from gridnav_core import config as _config
-from gridnav_core.gridworld import GridSpec
+from gridnav_core.gridworld import GridSpec, cell_size_m
 from gridnav_core.onboard import OnboardLayout
 
 from .onboard import FREE, OCCUPIED, UNSEEN, LocalGrid
@@ -54,7 +54,7 @@ class MapperSettings:
     settle_s: float
     diagnostics_period_s: float
     log_throttle_s: float
-    cell_size_m: float          # config/arena.yaml
+    cell_size_m: float          # config/gridnav.yaml arena.cell_size_m
     obstacle_side_m: float      # config/arena.yaml
     wall_margin_cells: float = 0.5
 
@@ -64,7 +64,7 @@ class MapperSettings:
         arena = _config.load(ARENA_FILE) if arena is None else arena
         try:
             raw = dict(cfg["mapper"])
-            scale = {k: float(arena["arena"][k]) for k in ("cell_size_m", "obstacle_side_m")}
+            scale = {"obstacle_side_m": float(arena["arena"]["obstacle_side_m"]), "cell_size_m": cell_size_m()}
         except (KeyError, TypeError, ValueError) as exc:
             raise _config.ConfigError(f"{ONBOARD_FILE} mapper or {ARENA_FILE} arena: bad or missing {exc}") from None
         raw.update(overrides)

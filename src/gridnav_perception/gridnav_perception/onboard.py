@@ -36,9 +36,9 @@ import cv2
 import numpy as np
 
 from gridnav_core import config as _config
+from gridnav_core.gridworld import cell_size_m
 
 ONBOARD_FILE = "onboard.yaml"
-ARENA_FILE = "arena.yaml"
 FREE, OCCUPIED, UNSEEN = 0, 100, -1
 #: Pixel classes of :func:`classify`.
 BOARD, BLOCK, OFF_BOARD = 0, 1, 2
@@ -160,7 +160,8 @@ class GroundPlane:
 # ------------------------------------------------------------------ settings
 @dataclass(frozen=True)
 class Settings:
-    """config/onboard.yaml ``perception`` and the visible range (``camera.range_cells`` x the cell size)."""
+    """config/onboard.yaml ``perception`` and the visible range (``camera.range_cells`` x config/gridnav.yaml's
+    ``arena.cell_size_m``)."""
 
     resolution_m: float
     ahead_m: float
@@ -176,12 +177,11 @@ class Settings:
     range_m: float
 
     @classmethod
-    def from_config(cls, cfg: Mapping | None = None, arena: Mapping | None = None, **overrides) -> "Settings":
+    def from_config(cls, cfg: Mapping | None = None, **overrides) -> "Settings":
         cfg = _config.load(ONBOARD_FILE) if cfg is None else cfg
-        arena = _config.load(ARENA_FILE) if arena is None else arena
         try:
             raw = dict(cfg["perception"])
-            range_m = float(cfg["camera"]["range_cells"]) * float(arena["arena"]["cell_size_m"])
+            range_m = float(cfg["camera"]["range_cells"]) * cell_size_m()
         except (KeyError, TypeError, ValueError) as exc:
             raise _config.ConfigError(f"{ONBOARD_FILE}: no perception section or camera.range_cells ({exc})") from None
         raw.update(overrides)

@@ -3,7 +3,7 @@
 One visibility model for everything that works from the robot's own view (training, the
 baselines, the tests, a renderer's check). The camera's geometry is ``config/onboard.yaml``;
 the height of the obstacle blocks it sees is there too (``scene``); the metric scale and the
-blocks' side are ``config/arena.yaml``'s (``arena.cell_size_m``, ``obstacle_side_m``).
+blocks' side are ``config/gridnav.yaml``'s ``arena.cell_size_m`` and ``config/arena.yaml``'s ``obstacle_side_m``.
 
 **The rule.** Coordinates are the physical model's: ``x`` along the columns, ``y`` along
 the rows, in cell units, heading ``h`` clockwise from north (towards row 0), so "ahead" is
@@ -42,7 +42,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from gridnav_core import config as _config
-from gridnav_core.gridworld import Cell, GridSpec
+from gridnav_core.gridworld import Cell, GridSpec, cell_size_m
 
 ONBOARD_FILE = "onboard.yaml"
 ARENA_FILE = "arena.yaml"
@@ -60,7 +60,7 @@ class OnboardCamera:
     width_px: int
     height_px: int
     range_cells: float
-    cell_size_m: float          # config/arena.yaml arena.cell_size_m
+    cell_size_m: float          # config/gridnav.yaml arena.cell_size_m
     obstacle_side_m: float      # config/arena.yaml arena.obstacle_side_m
     obstacle_height_m: float    # config/onboard.yaml scene.obstacle_height_m
 
@@ -97,9 +97,10 @@ class OnboardCamera:
         if unknown or missing:
             raise _config.ConfigError(f"{ONBOARD_FILE} camera: unknown keys {unknown}, missing keys {missing}")
         try:
-            scale = {k: arena["arena"][k] for k in ("cell_size_m", "obstacle_side_m")}
+            scale = {"obstacle_side_m": arena["arena"]["obstacle_side_m"]}
         except (KeyError, TypeError) as exc:
             raise _config.ConfigError(f"{ARENA_FILE} has no arena.{exc.args[0] if exc.args else exc}") from None
+        scale["cell_size_m"] = cell_size_m()   # config/gridnav.yaml's, the one every package shares
         if "obstacle_height_m" not in overrides:
             try:
                 scale["obstacle_height_m"] = onboard["scene"]["obstacle_height_m"]
