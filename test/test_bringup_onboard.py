@@ -49,6 +49,11 @@ def test_onboard_graph_runs_episodes_with_the_pose_kept_without_an_overhead_view
         if entry["name"] == "sim":
             # seed 3: the first layout puts a block in the start's column, so the robot must turn
             entry["parameters"].update(obstacles=3, seed=3, camera_rate=15.0)
+        if entry["name"] == "firebird_bridge":
+            # A 45-degree turn of 0.28 s is 0.07 s at time scale 4, a whole number of the bridge's 10 ms:
+            # the turn it reports is then the 45 degrees the grid world turns. (With firebird.yaml's
+            # 0.293 s it plays 0.07 s of a 0.07325 s turn and reports 43 degrees: docs/bringup.md.)
+            entry["parameters"]["turn_time_per_45deg"] = 0.28
     path = tmp_path / "bringup.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
     for topic in (ifc.SIM_EPISODE, ifc.AGENT_EPISODE, ifc.MAP, ifc.FIREBIRD_MOVE):
@@ -70,8 +75,8 @@ def test_onboard_graph_runs_episodes_with_the_pose_kept_without_an_overhead_view
     episodes = [json.loads(m.data) for m in probe.wait_for_count("/sim/episode", EPISODES, timeout=10)][:EPISODES]
     # The grid world moves exactly as planned: dead reckoning from firebird/move, with the camera's
     # corrections, keeps the estimate on the truth.
-    assert all(e["pose_error_max_cells"] is not None and e["pose_error_max_cells"] < 0.1 for e in episodes), episodes
-    assert all(e["heading_error_max_deg"] < 5 for e in episodes), episodes
+    errors = [(e["pose_error_max_cells"], e["heading_error_max_deg"]) for e in episodes]
+    assert all(cells is not None and cells < 0.1 and degrees < 5 for cells, degrees in errors), errors
     # Turn, look, drive: each executed move is a turn or a drive, never both, and the robot turned.
     moves = [json.loads(m.data) for m in probe.messages("/firebird/move")]
     assert moves and all(m["drive_cells"] == 0 or abs(m["turn_rad"]) < 0.4 for m in moves)
