@@ -132,7 +132,8 @@ class MapperNode(Node):
                       "ignored", True)
             return
         stamp = _seconds(msg.header.stamp)
-        if self.bridge_status == ifc.FIREBIRD_MOVING or self.moved_at is None or stamp < self.moved_at + self.settings.settle_s:
+        moving = self.bridge_status == ifc.FIREBIRD_MOVING
+        if moving or self.moved_at is None or stamp < self.moved_at + self.settings.settle_s:
             return   # a frame of the robot in motion, or from before the last move ended
         if self.look_due:
             labels = np.frombuffer(bytes(msg.data), dtype=np.int8)
