@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -49,6 +50,9 @@ DESCRIPTIONS = {
     "train_sizes": "arenas to train on, as 'RxC,RxC,...' ('' = gridnav.yaml's arena only)",
     "max_obstacles": "obstacles=random draws 1..max_obstacles; 0 = gridnav.yaml's range",
 }
+
+#: Seconds the trainer waits, once done, for its last progress messages to be acknowledged.
+DONE_ACK_WAIT_S = 2.0
 
 
 def parse_sizes(text: str) -> tuple[tuple[int, int], ...]:
@@ -141,6 +145,9 @@ class TrainerNode(Node):
                                    f"test accuracy {100 * last['accuracy']:.1f}%, path-cost ratio "
                                    f"{last['path_cost_ratio']:.3f}; policy {path}")
             self._publish({"event": "done", "policy": str(path), **_json_row(last)})
+            # The node is torn down right after this: let the readers acknowledge the last reports
+            # first (a loaded machine lost the "done" of a finished run once).
+            self.publisher.wait_for_all_acked(Duration(seconds=DONE_ACK_WAIT_S))
             return False
         return True
 
