@@ -19,6 +19,7 @@ from __future__ import annotations
 import collections
 import os
 import re
+import signal
 import tempfile
 import threading
 import time
@@ -35,6 +36,13 @@ from gridnav_core.node import call_service, new_context, spin_in_background
 
 BIN = supervise.BIN
 _claims: list[supervise.DomainClaim] = []
+
+# The tests send SIGINT as a user's Ctrl-C. A test run started in the background of a
+# non-interactive shell (`make test &`) has SIGINT ignored, and an ignored signal stays ignored
+# in every child: a command that relies on Python's own Ctrl-C (reproduce) would then never see
+# it (a clean-clone run failed so). Children of a handled signal start with the default.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def unique_domain_id() -> int:
