@@ -44,7 +44,7 @@ class RobotStats:
     half_episodes: int = 0        # episodes whose report never came (robot gone or restarted)
     successes: int = 0            # training episodes that reached the goal line
     last_heard: float | None = None
-    present: bool = False         # its agent's transition publisher is in the graph
+    present: bool = False         # its agent's transitions and episodes publishers are matched here
     outcomes: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

@@ -100,14 +100,16 @@ class LearnerNode(Node):
         self.status_pub = self.create_publisher(ifc.LEARNER_STATUS.msg_type, ifc.LEARNER_STATUS.name,
                                                 ifc.LEARNER_STATUS.pub_qos())
         self.topics = {}
+        self._robot_subs = {}   # per robot: its transitions' and episodes' subscriptions
         for robot in robots:
             ns = "" if robot == "/" else robot
             topic = ifc.TRANSITION.absolute(ns)
             self.topics[robot] = topic
-            self.create_subscription(ifc.TRANSITION.msg_type, topic, lambda m, r=robot: self._on_transition(r, m),
-                                     ifc.TRANSITION.sub_qos())
-            self.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.absolute(ns),
-                                     lambda m, r=robot: self._on_episode(r, m), ifc.AGENT_EPISODE.sub_qos())
+            self._robot_subs[robot] = (
+                self.create_subscription(ifc.TRANSITION.msg_type, topic, lambda m, r=robot: self._on_transition(r, m),
+                                         ifc.TRANSITION.sub_qos()),
+                self.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.absolute(ns),
+                                         lambda m, r=robot: self._on_episode(r, m), ifc.AGENT_EPISODE.sub_qos()))
         self.create_service(ifc.LEARNER_SET_LEARNING.srv_type, ifc.LEARNER_SET_LEARNING.name, self._on_set_learning)
         self._last_publish = -math.inf
         self._last_status = None
@@ -210,7 +212,9 @@ class LearnerNode(Node):
     def _on_second(self) -> None:
         now = time.monotonic()
         for robot, book in self.fleet.books.items():
-            present = self.count_publishers(self.topics[robot]) > 0
+            # Present once both of its agent's topics are matched here: an episode reported before
+            # the episodes' subscription matched would be lost (a volatile topic).
+            present = all(sub.get_publisher_count() > 0 for sub in self._robot_subs[robot])
             was = book.stats.present
             book.stats.present = present
             if was and not present:

@@ -342,7 +342,7 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
         return result["records"][before:], time.monotonic() - t0, message
 
     try:
-        wait_until_ready(referees, graphs, learner, args.startup_timeout)
+        wait_until_ready(referees, graphs, learner, link, args.startup_timeout)
         if initial_test:
             test, secs, frozen = block("test", args.test_episodes)
             result["blocks"].append(block_row(test, 0, 0.0, secs, frozen))
@@ -380,8 +380,11 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
     return result
 
 
-def wait_until_ready(referees: dict, graphs: dict, learner, timeout: float) -> None:
-    """Every robot's sim and agent up and the learner's status heard, within ``timeout`` s."""
+def wait_until_ready(referees: dict, graphs: dict, learner, link: "LearnerLink", timeout: float) -> None:
+    """Every robot's sim and agent up, and the learner's status heard with every robot's agent in
+    the graph, within ``timeout`` s. Without the last, the first training episode's report could
+    go out before the learner's subscription had matched the agent (a volatile topic: lost, and
+    never learned; a loaded clean-clone run showed it)."""
     deadline = time.monotonic() + timeout
     for name, referee in referees.items():
         for client in (referee.reset_client, referee.learning_client):
@@ -392,6 +395,15 @@ def wait_until_ready(referees: dict, graphs: dict, learner, timeout: float) -> N
                     raise RuntimeError(f"the learner exited with {learner.returncode}")
                 if time.monotonic() > deadline or STOP.is_set():
                     raise TimeoutError(f"/{name}'s {client.srv_name} not up within {timeout:g} s")
+
+    def all_present(status) -> bool:
+        return sum(bool(r.get("present")) for r in status["robots"].values()) >= len(referees)
+    while not link.wait_for(all_present, timeout=0.5):
+        if not learner.alive():
+            raise RuntimeError(f"the learner exited with {learner.returncode}")
+        if time.monotonic() > deadline or STOP.is_set():
+            raise TimeoutError(f"the learner did not find every robot's agent within {timeout:g} s "
+                               f"({summary_line(link.status)})")
 
 
 def block_row(test: list, trained: int, train_wall: float, secs: float, frozen: str) -> dict:
