@@ -88,7 +88,12 @@ def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain
                                                                                            "streaming")
         assert status.value("source") == str(video) and status.hardware_id == str(video)
         assert status.value("frame size") == "640x512" and int(status.value("loops")) >= 1
-        assert float(status.value("fps")) <= 40   # a rate per second of a 0.3 s window: not 15 exactly
+        # Paced at rate_hz, not as fast as the file decodes: over several seconds at most 15 frames a
+        # second, with 2 s of slack for the reports' delivery. (A 0.3 s window's fps may show a burst
+        # once a loaded machine lets a late timer catch up: 42 once.)
+        t0, n0 = time.monotonic(), int(status.value("frames"))
+        later = wait_status(probe, "camera", lambda s: int(s.value("frames")) >= n0 + 45, timeout=60)
+        assert int(later.value("frames")) - n0 <= 15.0 * (time.monotonic() - t0 + 2.0)
     finally:
         perception.stop()   # SIGINT; asserts exit status 0
         camera.stop()
