@@ -42,14 +42,14 @@ def video(tmp_path_factory):
     return path
 
 
-def wait_status(probe, name, predicate=lambda s: True, timeout=20.0) -> diagnostics.Status:
-    """The first status of node ``name`` on /diagnostics that satisfies ``predicate``."""
+def wait_status(probe, name, predicate=lambda s: True, timeout=20.0, since=None) -> diagnostics.Status:
+    """The first status of node ``name`` on /diagnostics (arrived after ``since``) that satisfies ``predicate``."""
     found = []
 
     def match(msg):
         found[:] = [s for s in read_diagnostics(msg) if s.name == name and predicate(s)]
         return bool(found)
-    probe.wait_for("/diagnostics", match, timeout=timeout)
+    probe.wait_for("/diagnostics", match, timeout=timeout, since=since)
     return found[0]
 
 
@@ -91,8 +91,11 @@ def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain
         # Paced at rate_hz, not as fast as the file decodes: over several seconds at most 15 frames a
         # second, with 2 s of slack for the reports' delivery. (A 0.3 s window's fps may show a burst
         # once a loaded machine lets a late timer catch up: 42 once.)
-        t0, n0 = time.monotonic(), int(status.value("frames"))
-        later = wait_status(probe, "camera", lambda s: int(s.value("frames")) >= n0 + 45, timeout=60)
+        # (Both reports as they arrive from now on: the probe's history holds older ones.)
+        t0 = time.monotonic()
+        first = wait_status(probe, "camera", since=t0)
+        n0 = int(first.value("frames"))
+        later = wait_status(probe, "camera", lambda s: int(s.value("frames")) >= n0 + 45, timeout=60, since=t0)
         assert int(later.value("frames")) - n0 <= 15.0 * (time.monotonic() - t0 + 2.0)
     finally:
         perception.stop()   # SIGINT; asserts exit status 0
