@@ -49,3 +49,26 @@ def test_aborted_episodes_are_counted_apart_and_collisions_say_what_the_robot_wa
     assert "| footprint scraped a side on a straight move, turning | 1 (25.0%) |" in table
     assert "Aborted test episodes (a bridge fault ended them; counted apart, not scored): zero-shot 1." in table
     assert transfer.contact_command({"command_at_contact": None}) == "command not recorded"
+
+
+def test_a_referee_takes_the_first_report_whose_end_the_agent_saw():
+    unseen, seen = {"episode": 1, "outcome": "unseen"}, {"episode": 2, "outcome": "collision"}
+    assert transfer.seen_report([], 0) is None
+    # the episode before's "unseen" report, come after this episode's reset, is not this one's
+    assert transfer.seen_report([unseen], 0) is None
+    assert transfer.seen_report([unseen, seen], 0) is seen
+    assert transfer.seen_report([seen, unseen], 1) is None
+
+
+def test_a_fleet_freezes_its_learner_only_once_it_has_every_report_the_referees_heard():
+    from types import SimpleNamespace
+
+    from gridnav_bringup.fleet import heard_all
+    referees = {"robot1": SimpleNamespace(agent_episodes=[{"episode": 1}, {"episode": 2}]),
+                "robot2": SimpleNamespace(agent_episodes=[])}
+    status = {"robots": {"robot1": {"last_report": 1}, "robot2": {"last_report": None}}}
+    assert not heard_all(status, referees, ["robot1", "robot2"])
+    status["robots"]["robot1"]["last_report"] = 2
+    assert heard_all(status, referees, ["robot1", "robot2"])
+    assert not heard_all({"robots": {}}, referees, ["robot1"])   # the learner has not heard of robot1 at all
+    assert heard_all({"robots": {}}, referees, ["robot2"])       # nothing reported: nothing to wait for

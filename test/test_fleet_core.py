@@ -134,6 +134,7 @@ def test_an_episode_whose_end_never_showed_is_not_counted_but_its_moves_are_lear
     book.transition(record(1), True)
     assert len(book.episode({"episode": 1, "outcome": "unseen", "learning": True}, True)) == 1
     assert (book.stats.training_episodes, book.stats.test_episodes, book.stats.outcomes) == (0, 0, {"unseen": 1})
+    assert (book.stats.unseen_episodes, book.stats.last_report) == (1, 1)
 
 
 def test_an_episode_whose_report_never_came_is_settled_when_the_next_begins():

@@ -35,14 +35,25 @@ def test_a_short_fleet_measurement_through_the_graphs(tmp_path, sim_policy):  # 
         assert test["trained"] == 2 and test["episodes"] == 2
         assert len(test["weights_versions"]) == 1, test   # one frozen version for the whole test block
         learner = r["status"]
-        # the learner heard both training episodes and learned none of the test episodes. Known
-        # open bug: under load one training report can still reach the learner after the
-        # freeze for the test block and is then counted as ignored, not learned (2 of ~6
-        # clean-clone runs); until it is fixed this asserts that it was heard, and learned at least one.
-        ignored = sum(x["ignored_episodes"] for x in learner["robots"].values())
-        assert learner["training_episodes"] + ignored == 2 and learner["training_episodes"] >= 1, learner
+        # The learner counted what the agents reported (as their referees heard them): every
+        # training episode learned, none ignored (the freeze waited for the last report), no test
+        # episode learned, and no episode but the refereed ones (the sim's first is refereed, not
+        # reset). An end the agent never saw is reported "unseen" at the next reset (about 1 in
+        # 100 in the physical model), and counts as neither.
+        reports = [e for rs in r["reports"].values() for e in rs]
+        real = [e for e in reports if e["outcome"] != "unseen"]
+        view = ([(x["phase"], x["robot"], x["outcome"], x["agent_saw"]) for x in r["records"]], reports, learner)
+        for name, book in learner["robots"].items():
+            assert book["last_report"] == (r["reports"][name][-1]["episode"] if r["reports"][name] else None), view
+        robots = learner["robots"].values()
+        assert sum(x["training_episodes"] for x in robots) == sum(e["learning"] for e in real), view
+        assert sum(x["ignored_episodes"] for x in robots) == 0, view
+        assert sum(x["test_episodes"] for x in robots) == sum(not e["learning"] for e in real), view
+        assert sum(x["unseen_episodes"] for x in robots) == len(reports) - len(real), view
+        assert len(reports) <= len(r["records"]), view   # no report of an episode nobody refereed
+        seen_train = sum(x["phase"] == "train" and x["agent_saw"] is not None for x in r["records"])
+        assert seen_train >= 1 and sum(e["learning"] for e in real) == seen_train, view
         assert not learner["learning"]
-        assert sum(x["test_episodes"] for x in learner["robots"].values()) == 2
-        assert sum(x["dropped"] for x in learner["robots"].values()) >= 2
+        assert sum(x["dropped"] for x in robots) >= 2
     text = (out / "fleet.md").read_text()
     assert "| robots | real training episodes to target |" in text and "finished" in text

@@ -41,7 +41,10 @@ class RobotStats:
     test_episodes: int = 0        # ... with learning false ("unseen" ones, whose end never showed, are
                                   # only in outcomes)
     ignored_episodes: int = 0     # training episodes reported while the learner was frozen (not learned)
+    unseen_episodes: int = 0      # episodes whose end the agent never saw (the arena was set up anew
+                                  # first; its moves are learned if it was training)
     half_episodes: int = 0        # episodes whose report never came (robot gone or restarted)
+    last_report: int | None = None  # the agent's number of the last episode it reported
     successes: int = 0            # training episodes that reached the goal line
     last_heard: float | None = None
     present: bool = False         # its agent's transitions and episodes publishers are matched here
@@ -92,8 +95,9 @@ class RobotBook:
         learning = robot_learning and accepting
         self.stats.last_heard = now
         outcome = str(summary.get("outcome"))
+        self.stats.last_report = number
         if outcome == "unseen":
-            pass   # the arena was set up anew before its end showed: not a finished episode (its moves count)
+            self.stats.unseen_episodes += 1   # not a finished episode (its moves count)
         elif learning:
             self.stats.training_episodes += 1
             self.stats.successes += outcome == "success"

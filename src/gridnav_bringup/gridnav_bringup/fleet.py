@@ -45,6 +45,11 @@ from . import supervise, transfer
 from .transfer import STOP, Referee, ensure_sim_policy, physical_graph
 
 DEFAULT_FRAME = "320x256"
+#: how long a referee waits for the agent to report an episode's end before the next reset. An
+#: end the agent never sees (the sim's physical model scores a contact that the picture does not
+#: show: about 1 in 100 episodes in docs/results/transfer) costs this much; one seen late costs
+#: the episode's report being taken for the next one's.
+SEE_END_S = 30.0
 
 
 # ------------------------------------------------------------------ the graphs
@@ -273,10 +278,12 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
     """One fleet size: blocks of training and test until the target or the budget; its record."""
     tag = f"n{n}"
     names = robot_names(n)
-    # Frozen until the first training block: what the robots play before it (a sim starts its
-    # first episode by itself) is neither learned nor counted.
+    # The learner is frozen until the first block, and the agents, without a policy of their
+    # own, wait for its first weights (sent when a block sets it learning or frozen): so no
+    # robot moves before the referees start, and each sim's first episode (begun by itself) is
+    # the first one refereed.
     learner, llog = start_learner(names, str(policy), args, workdir, domain, tag, start_learning=False)
-    graphs = start_robots(names, str(policy), args, workdir, domain, n, tag, auto_reset=False)
+    graphs = start_robots(names, "", args, workdir, domain, n, tag, auto_reset=False)
     referees = {name: Referee(domain, f"{tag}_{name}", namespace=f"/{name}") for name in names}
     link = LearnerLink(domain, tag)
     result = {"robots": n, "blocks": [], "records": [], "reached": None, "error": "", "lost": [],
@@ -285,6 +292,8 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
     episode_timeout = 120.0 / args.time_scale + 60.0
     alive = set(names)
     trained, train_wall, started = 0, 0.0, time.monotonic()
+
+    unplayed = set(names)   # robots whose sim's first episode is still to play (not reset: it is fresh)
 
     def play(name: str, phase: Phase, kind: str) -> None:
         referee = referees[name]
@@ -297,7 +306,8 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
                 print(f"[{tag}] /{name}'s graph exited ({proc.returncode}); the others go on", flush=True)
                 return
             try:
-                rec, agent_view = referee.play(episode_timeout, see_end=10.0)
+                rec, agent_view = referee.play(episode_timeout, see_end=SEE_END_S, reset=name not in unplayed)
+                unplayed.discard(name)
             except TimeoutError as exc:
                 phase.give_back()
                 print(f"[{tag}] /{name}: {exc}", flush=True)
@@ -314,22 +324,18 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
     def block(kind: str, total: int) -> tuple[list, float, str]:
         learning = kind == "train"
         if not learning:
-            # Every training episode is in the learner before the freeze, or it would be ignored:
-            # those the agents reported, and those refereed whose report is still on its way (on
-            # a loaded machine it can come after the referee has stopped waiting for it).
-            played = sum(r["phase"] == "train" and r["outcome"] != "stuck" for r in result["records"])
-
-            def heard_all(status) -> bool:
-                reported = sum(bool(e.get("learning")) and e.get("outcome") != "unseen"
-                               for r in referees.values() for e in r.agent_episodes)
-                heard = sum(x["training_episodes"] + x["ignored_episodes"] for x in status["robots"].values())
-                return heard >= max(reported, played)
-            if not link.wait_for(heard_all, timeout=30.0):
+            # Every training episode's report is in the learner before the freeze, or it would be
+            # ignored: on a loaded machine it can come after the referee has heard it. One agent's
+            # reports arrive in order, so the learner has them all once it has the referee's last.
+            # (An episode whose end the agent never saw is reported "unseen" only at the next reset.)
+            if not link.wait_for(lambda status: heard_all(status, referees, alive), timeout=30.0):
                 print(f"[{tag}] the learner has not heard every training episode's report within 30 s; "
                       "freezing it anyway", flush=True)
-        message = link.set_learning(learning)
+        # The agents first: the learner's first weights (on its first unfreeze or freeze) start
+        # the agents moving, each in its sim's first episode, with the block's flag.
         for name in sorted(alive):
             referees[name].set_learning(learning)
+        message = link.set_learning(learning)
         before = len(result["records"])
         phase = Phase(total)
         t0 = time.monotonic()
@@ -364,10 +370,11 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
                 if not args.keep_going:
                     break
         # the learner's last word: once it has heard every episode the agents reported
-        reported = [e for r in referees.values() for e in r.agent_episodes if e.get("outcome") != "unseen"]
-        link.wait_for(lambda s: sum(x["training_episodes"] + x["test_episodes"] + x["ignored_episodes"]
-                                    for x in s["robots"].values()) >= len(reported), timeout=10.0)
+        link.wait_for(lambda status: heard_all(status, referees, alive), timeout=10.0)
         result["status"] = link.status
+        # what each agent reported, as its referee heard it: refereed episodes, and any the agent
+        # finished on its own (the sim's first, begun before the referee's first reset)
+        result["reports"] = {name: list(r.agent_episodes) for name, r in referees.items()}
     except (RuntimeError, TimeoutError, supervise.SuperviseError) as exc:
         result["error"] = str(exc)
         print(f"[{tag}] error: {exc}", file=sys.stderr, flush=True)
@@ -378,6 +385,16 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
         link.close()
         stop_all(graphs, learner)
     return result
+
+
+def heard_all(status: dict, referees: dict, robots) -> bool:
+    """The learner's ``status`` shows every agent report that the referees of ``robots`` heard."""
+    for name in robots:
+        reports = referees[name].agent_episodes
+        heard = status["robots"].get(name, {}).get("last_report")
+        if reports and (heard is None or heard < int(reports[-1]["episode"])):
+            return False
+    return True
 
 
 def wait_until_ready(referees: dict, graphs: dict, learner, link: "LearnerLink", timeout: float) -> None:

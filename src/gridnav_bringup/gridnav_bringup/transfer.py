@@ -64,6 +64,11 @@ def schedule_for(budget: int, test_every: int, test_episodes: int) -> list:
     return plan
 
 
+def seen_report(reports: list[dict], start: int) -> dict | None:
+    """The first of ``reports[start:]`` whose episode's end the agent saw (not "unseen"), or None."""
+    return next((e for e in reports[start:] if e.get("outcome") != "unseen"), None)
+
+
 class Referee:
     """A node on one condition's domain: resets episodes, switches learning, reads outcomes."""
 
@@ -104,15 +109,18 @@ class Referee:
     def set_learning(self, on: bool) -> None:
         self.call(self.learning_client, self.SetBool.Request(data=on))
 
-    def play(self, timeout: float, see_end: float) -> tuple[dict | None, dict | None]:
+    def play(self, timeout: float, see_end: float, reset: bool = True) -> tuple[dict | None, dict | None]:
         """Start one episode; its outcome (None if none came in time) and the agent's view of it.
 
         The next reset waits until the agent has seen the episode end (at most ``see_end``
         seconds): a learning agent must see the final picture to learn from the last move.
+        ``reset`` false: the episode is the one under way (the sim's first, where the agent has
+        not moved yet: a fleet's agents wait for the learner's first weights).
         """
         with self.cond:
             seen, agent_seen = len(self.episodes), len(self.agent_episodes)
-        self.call(self.reset_client, self.Trigger.Request())
+        if reset:
+            self.call(self.reset_client, self.Trigger.Request())
         deadline = time.monotonic() + timeout
         with self.cond:
             while len(self.episodes) == seen:
@@ -126,13 +134,14 @@ class Referee:
             # the reset came before the agent saw that end (the sim's first episode, started before
             # the referee, always); taking it for this one's would reset this one before its end
             # was seen too, and every episode after.
-            mine = next((e for e in self.agent_episodes[agent_seen:] if e.get("outcome") != "unseen"), None)
+            # The "unseen" one can come even after this episode's outcome (a lost sample repaired
+            # by the DDS's heartbeat), so it is skipped while waiting too.
+            mine = seen_report(self.agent_episodes, agent_seen)
             after = len(self.agent_episodes)
             deadline = time.monotonic() + see_end
             while mine is None and time.monotonic() < deadline and not STOP.is_set():
                 self.cond.wait(min(max(0.0, deadline - time.monotonic()), 0.2))
-                if len(self.agent_episodes) > after:
-                    mine = self.agent_episodes[after]
+                mine = seen_report(self.agent_episodes, after)
             return outcome, mine
 
     def close(self):
