@@ -46,9 +46,9 @@ from .transfer import STOP, Referee, ensure_sim_policy, physical_graph
 
 DEFAULT_FRAME = "320x256"
 #: how long a referee waits for the agent to report an episode's end before the next reset. An
-#: end the agent never sees (the sim's physical model scores a contact that the picture does not
-#: show: about 1 in 100 episodes in docs/results/transfer) costs this much; one seen late costs
-#: the episode's report being taken for the next one's.
+#: end the agent never sees (reported "unseen" at the reset: about 1 in 100 episodes of the
+#: physical model in docs/results/transfer, nearly all collisions) costs this much; one seen
+#: later than this has its report taken for the next episode's.
 SEE_END_S = 30.0
 
 
@@ -372,8 +372,7 @@ def measure_one(n: int, policy: Path, args, workdir: Path, domain: int, initial_
         # the learner's last word: once it has heard every episode the agents reported
         link.wait_for(lambda status: heard_all(status, referees, alive), timeout=10.0)
         result["status"] = link.status
-        # what each agent reported, as its referee heard it: refereed episodes, and any the agent
-        # finished on its own (the sim's first, begun before the referee's first reset)
+        # what each agent reported, as its referee heard it (a check of the learner's counts)
         result["reports"] = {name: list(r.agent_episodes) for name, r in referees.items()}
     except (RuntimeError, TimeoutError, supervise.SuperviseError) as exc:
         result["error"] = str(exc)
