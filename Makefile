@@ -37,8 +37,10 @@ $(STAMP): requirements.txt $(SETUPS) tools/ros2_lite/pyproject.toml
 run: $(STAMP)
 	$(PY) -m gridnav_bringup.quickstart
 
+# Two workers, a test file each at a time: the suite mostly waits on processes and DDS, so two
+# files side by side fit 2 cores (every test claims its own ROS domain, namespaces and ports).
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 # The long end-to-end checks: outside pytest.ini's testpaths, so `make test` keeps within its
 # 15 minutes; .ci/run calls this target too.
