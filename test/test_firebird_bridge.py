@@ -356,7 +356,8 @@ def test_an_action_flood_and_line_noise_are_logged_a_few_lines_at_a_time(robot, 
         out = bridge.output()
         refusals = out.count("refused action 2: a move is in progress")
         assert refusals <= 2 + flood_s, f"{refusals} lines for a flood of {flood_s:.2f} s"
-        assert int(noise.group(1)) > 1000
+        # One line for the burst, however the reads cut it (a loaded clean-clone run read 1 byte first).
+        assert int(noise.group(1)) >= 1 and out.count("unexpected bytes from the robot") <= 2, out[-2000:]
         assert max(len(line) for line in out.splitlines()) <= 600, "a line longer than the cap"
 
 
