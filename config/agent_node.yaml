@@ -4,6 +4,7 @@
     mode: infer               # infer: act greedily with `policy`; train: online ε-greedy Q-learning;
                               # follow: ε-greedy with a fleet learner's newest weights (docs/fleet.md)
     policy: ""                # checkpoint to act with / to start learning from ("" in train mode: random weights;
+    state: ""                 # the state layout the graph gives: overhead | onboard; "": what the policy reads
                               # in follow mode: wait for the learner's)
     preset: fast              # learner preset (agent.yaml) for random weights and for the learning numbers
     run_dir: runs/online      # train mode: checkpoints/ and policy.pt go here

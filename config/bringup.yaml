@@ -15,12 +15,14 @@
 #                       shows the graph and stops it; its URL, with the token,
 #                       is printed at start. --console-bind ADDRESS: where it
 #                       listens (default 127.0.0.1, docs/security.md)
+#   --onboard           the robot's own camera: the sim renders it, and
+#                       `onboard_perception` and `mapper` take perception's place
 #   --camera SOURCE --port PORT   the real robot: `camera` on SOURCE (a V4L2
 #                       device, a video file or a stream URL) in the sim's
 #                       place, the bridge on the robot's serial port PORT; the
 #                       episodes come from the agent (/agent/episode)
 #
-# Options on the command line win over this file. These four and --compose
+# Options on the command line win over this file. These five and --compose
 # are modes, each declared in gridnav_bringup/modes.py. See docs/bringup.md.
 
 # ROS_DOMAIN_ID of every process; null: the environment's (else 0).
@@ -82,6 +84,12 @@ nodes:
       source: "{camera}"
   - name: perception
     executable: perception
+  - name: onboard_perception  # --onboard (in perception's place)
+    executable: onboard_perception
+    enabled: false
+  - name: mapper            # --onboard: the map and the pose, no overhead view
+    executable: mapper
+    enabled: false
   - name: agent
     executable: agent
     parameters:

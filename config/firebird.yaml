@@ -80,6 +80,10 @@
     # drove on engages the emergency stop. The heading is wrong then: a camera whose
     # frames are bgr8 labelled rgb8, a marker mounted backwards, or motors wired in reverse.
     heading_check_min_cells: 0.3
+    # Turn, look, drive (bringup --onboard): an action whose heading the robot
+    # does not face only turns it there (then the agent looks and confirms); one
+    # it faces drives. false: every action turns and drives (the overhead graph).
+    turn_look_drive: false
 
     # Seconds between two /diagnostics reports (port, connected, moves,
     # errors, last byte, emergency stop); 0 = none.

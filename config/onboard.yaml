@@ -40,3 +40,58 @@ turn_look_drive:
   # The heading the robot is put down with at the start of an episode, facing
   # the end line (one of config/gridnav.yaml's headings).
   start_heading: N
+
+# The on-board perception node (gridnav_perception.onboard, issue 23): a frame of
+# the forward camera to a local observation in the robot's frame, through the
+# ground-plane homography of camera_info's intrinsics and the mount above
+# (camera.height_m, ahead_m, tilt_deg: the robot's real mount goes there).
+perception:
+  # The local observation's grid in the robot's frame (x ahead, y left, from the
+  # robot's centre), metres: sample points every resolution_m, ahead from 0 to
+  # ahead_m, across from -side_m to side_m. Cells farther than
+  # camera.range_cells from the robot's centre are left unseen, as the
+  # visibility rule has it.
+  resolution_m: 0.025
+  ahead_m: 1.0
+  side_m: 0.8
+  # Pixel classes (RGB). A block: green stands out over red and blue by at least
+  # block_green_margin (the shaded sides of config/gridnav.yaml's obstacle_rgb
+  # included). Off the board (the border tape, the room's floor): a grey between
+  # border_grey_min and border_grey_max, or red over blue by at least
+  # surround_warm_margin; anything else on the floor is the board (free).
+  block_green_margin: 40
+  border_grey_min: 45
+  border_grey_max: 110
+  surround_warm_margin: 8
+  # A sample on a block's pixels is that block's when the block's foot (where its
+  # image meets the floor below it, in the same image column) lies within this
+  # many metres of the sample; farther, the block stands in front and hides it
+  # (unseen). Between a block's half diagonal (0.148 m for 0.21 m blocks) and the
+  # nearest a hiding neighbour's foot can be (0.25 + 0.105 m straight ahead).
+  foot_tolerance_m: 0.2
+  # No frame for this long (wall clock) after the last one: the camera has
+  # stopped; one line, and no observation until frames come again.
+  frame_timeout_s: 2.0
+  diagnostics_period_s: 1.0
+  log_throttle_s: 5.0
+
+# The mapper node (gridnav_perception.mapping): the map and the pose from the
+# observations and the bridge's executed moves (firebird/move), no overhead view.
+mapper:
+  # The pose correction after each look: the offsets tried around the dead
+  # reckoned pose (cells, degrees), the one that best fits what the camera sees
+  # (the border, obstacles seen again, free floor seen again) is taken when it
+  # beats the uncorrected pose by at least min_gain samples.
+  search_cells: 0.3
+  search_step_cells: 0.05
+  search_deg: 8.0
+  search_step_deg: 2.0
+  min_gain: 20
+  # Samples this close to the arena's edge (cells) are not scored: the end
+  # line's dark tape and the edge's blended pixels are neither board nor border.
+  edge_margin_cells: 0.12
+  # A look is the first observation whose frame was taken at least this long
+  # after the last move ended (the frame then shows the robot at rest).
+  settle_s: 0.05
+  diagnostics_period_s: 1.0
+  log_throttle_s: 5.0

@@ -27,6 +27,13 @@
     world: grid
     # Camera frames per second of wall time (/camera/image_raw).
     camera_rate: 15.0
+    # overhead: the arena's overhead camera on camera/image_raw (the paper's).
+    # onboard: the robot's own forward camera (config/onboard.yaml) on
+    # onboard/image_raw and onboard/camera_info instead, rendered off the
+    # executor's thread (a frame costs about 80 ms); turns count as moves
+    # (turn, look, drive) and each episode's start goes out on initial_pose.
+    # Serial mode only.
+    camera: overhead
     # Speed-up of the world against the wall clock (1 = real time): robot
     # speeds are multiplied by it, latencies, lag, the direct mode's
     # move_duration and the reset pause divided by it. The bridge's durations

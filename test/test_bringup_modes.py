@@ -33,7 +33,8 @@ def mode(flag, **declared):
 # --------------------------------------------------------------------- the declarations
 def test_the_declared_modes_combine_without_conflict_and_need_no_ros():
     assert check_declarations() == []
-    assert [m.flag for m in modes.MODES] == ["--camera", "--foxglove", "--record", "--console", "--compose"]
+    assert [m.flag for m in modes.MODES] == ["--camera", "--foxglove", "--record", "--console", "--onboard",
+                                             "--compose"]
     code = "import sys, gridnav_bringup.modes; print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
@@ -123,17 +124,21 @@ def test_help_lists_every_mode_with_what_it_refuses(capsys):
         parse_args(["--help"])
     assert exit_.value.code == 0 and "modes: variants of the graph" in " ".join(capsys.readouterr().out.split())
     text = help_text()
-    shown = re.findall(r"(--[a-z]+) (?:[A-Z]+ |\[[A-Z]+\] )?", text)
-    assert [f for f in shown if f in {m.flag for m in modes.MODES}][:5] == [m.flag for m in modes.MODES]
+    # each mode's own line, in the declared order (a flag also shows in other modes' "Refuses")
+    places = [text.index(" ".join(m.option.help.split())[:30]) for m in modes.MODES]
+    assert places == sorted(places)
     camera = text.split("--camera SOURCE", 1)[1].split("--port PORT", 1)[0]
-    assert camera.endswith("a video file or a stream URL) and the bridge on --port. Refuses --world, --mode ")
+    assert camera.endswith("a video file or a stream URL) and the bridge on --port. Refuses --world, --mode, --onboard ")
     assert "--port PORT with --camera: the robot's serial port" in text
     assert "--console-bind ADDRESS with --console: the address it listens on" in text
-    for flag, after in (("--foxglove [PORT]", "--record DIR"), ("--record DIR", "--console [PORT]"),
-                        ("--console [PORT]", "--compose"), ("--compose", None)):
+    for flag, after in (("--foxglove [PORT]", "--record DIR"), ("--record DIR", "--console [PORT]")):
+        own = text.split(flag, 1)[1].split(after, 1)[0]
+        assert own.strip() and "Refuses" not in own, flag   # these go with everything
+    for flag, after in (("--console [PORT]", "--console-bind"), ("--compose", None)):
         own = text.split(flag, 1)[1]
         own = own.split(after, 1)[0] if after else own
-        assert own.strip() and "Refuses" not in own, flag   # these go with everything
+        assert own.strip().endswith("Refuses --onboard"), (flag, own)   # the on-board graph has neither
+    assert "the bridge turns, looks, drives. Refuses --camera, --mode, --compose, --console" in text
 
 
 # --------------------------------------------------------------------- combining

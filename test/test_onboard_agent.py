@@ -150,9 +150,18 @@ def test_what_acts_on_the_overhead_state_refuses_an_on_board_policy(trained, dom
         check_serves(meta, SPEC, path)
     check_serves(meta, SPEC, path, state="onboard")
     check_serves(load_policy(fast_path).metadata, SPEC, fast_path)
-    for args in (["-p", f"policy:={path}"], ["-p", "mode:=train", "-p", "preset:=onboard",
-                                              "-p", f"run_dir:={tmp_path / 'run'}"]):
+    # The agent node serves it on onboard/grid_state (the policy's metadata says so) unless the graph
+    # says it gives the overhead state; it does not learn on the on-board state.
+    for args in (["-p", f"policy:={path}", "-p", "state:=overhead"],
+                 ["-p", "mode:=train", "-p", "preset:=onboard", "-p", f"run_dir:={tmp_path / 'run'}"]):
         res = subprocess.run([executable("agent"), "--ros-args", *args], env=ros_env(domain_id),
                              capture_output=True, text=True, timeout=60, cwd=tmp_path)
         assert res.returncode == 2 and re.search("reads the on-?board state", res.stderr), res.stderr
         assert "Traceback" not in res.stderr, res.stderr
+    res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={path}", "-p", "mode:=train",
+                          "-p", "state:=onboard"], env=ros_env(domain_id), capture_output=True, text=True, timeout=60,
+                         cwd=tmp_path)
+    assert res.returncode == 2 and "mode train on the on-board state is not built yet" in res.stderr, res.stderr
+    from launch_harness import NodeProcess
+    with NodeProcess("agent", domain_id=domain_id, params={"policy": str(path)}, cwd=tmp_path) as node:
+        node.wait_for_output(r"infer mode with onboard_window .* waiting for /onboard/grid_state")

@@ -10,7 +10,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         # Each package installs its own config files (gridnav_core.config finds them there).
-        ("share/" + PACKAGE + "/config", ["../../config/perception.yaml", "../../config/camera.yaml"]),
+        ("share/" + PACKAGE + "/config", ["../../config/perception.yaml", "../../config/camera.yaml",
+                                          "../../config/onboard.yaml", "../../config/arena.yaml"]),
     ],
     # Dependencies are declared in package.xml (rosdep) and pinned in the
     # repository's requirements.txt (pip); none are repeated here.
@@ -23,11 +24,15 @@ setup(
         "console_scripts": [
             "perception = gridnav_perception.perception_node:main",
             "camera = gridnav_perception.camera_node:main",
+            "onboard_perception = gridnav_perception.onboard_perception_node:main",
+            "mapper = gridnav_perception.mapper_node:main",
         ],
         # The nodes `ros2 run gridnav_core container NAME ...` can compose in one process.
         "gridnav.nodes": [
             "perception = gridnav_perception.perception_node:PerceptionNode",
             "camera = gridnav_perception.camera_node:CameraNode",
+            "onboard_perception = gridnav_perception.onboard_perception_node:OnboardPerceptionNode",
+            "mapper = gridnav_perception.mapper_node:MapperNode",
         ],
     },
 )

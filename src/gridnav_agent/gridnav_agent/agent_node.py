@@ -35,6 +35,7 @@ from std_msgs.msg import String, UInt8
 from gridnav_core import composition, diagnostics, interfaces as ifc, transitions
 from gridnav_core import node as plumbing
 from gridnav_core.gridworld import GridSpec
+from gridnav_core.onboard import OnboardLayout
 
 from . import checkpoint, weights as wmsg
 from .fleet import Follower
@@ -42,7 +43,8 @@ from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
 from .bridge_hold import HOLDING, BridgeHold
 from .devices import device_problem
-from .online import EpisodeTracker, OnlineLearner, OnlineSettings, StepGate, state_problem
+from .online import (EpisodeTracker, OnboardEpisodeTracker, OnlineLearner, OnlineSettings, StepGate,
+                     onboard_state_problem, state_problem)
 from .policy import check_serves, load_network, load_policy
 from .presets import NetworkSpec, load_preset
 
@@ -50,6 +52,8 @@ DESCRIPTIONS = {
     "mode": "infer (greedy with the policy) | train (online ε-greedy Q-learning) | follow (a fleet learner's weights)",
     "policy": "checkpoint to act with, or to start learning from ('' in train mode: random weights; "
               "in follow mode: wait for the learner's)",
+    "state": "the state layout this graph gives (overhead: grid_state; onboard: onboard/grid_state); '': the one "
+             "the policy's metadata says it reads",
     "preset": "learner preset of config/agent.yaml for random weights and the learning numbers",
     "run_dir": "train mode: where checkpoints and policy.pt go",
     "state_timeout": "s; a grid state older than this is never acted on",
@@ -94,7 +98,9 @@ class AgentNode(Node):
                                                  "`ros2 run gridnav_agent trainer`)")
                 self.policy = load_policy(p.policy, p.device, rows=self.spec.rows, cols=self.spec.cols)
                 self.metadata = self.policy.metadata
-                check_serves(self.metadata, self.spec, p.policy)   # it acts on /grid_state: the overhead state
+                # What it reads decides the topic: /grid_state (overhead) or onboard/grid_state.
+                self.reads = p.state or self.policy.state
+                check_serves(self.metadata, self.spec, p.policy, state=self.reads)
                 charge = False
             elif p.mode == "follow":
                 self._setup_follow(p)
@@ -104,7 +110,13 @@ class AgentNode(Node):
                 charge = self.preset.charge_goal_move
         except (checkpoint.CheckpointError, ValueError) as exc:
             raise plumbing.ParameterError(str(exc)) from exc
-        self.tracker = EpisodeTracker(self.spec, charge_goal_move=charge)
+        onboard = getattr(self, "reads", "overhead") == "onboard"
+        self.reads = "onboard" if onboard else "overhead"
+        self.bits = OnboardLayout(self.spec).bits_per_cell if onboard else self.spec.bits_per_cell
+        self.state_problem = onboard_state_problem if onboard else state_problem
+        self.tracker = (OnboardEpisodeTracker(self.spec) if onboard
+                        else EpisodeTracker(self.spec, charge_goal_move=charge))
+        state_topic = ifc.ONBOARD_GRID_STATE if onboard else ifc.GRID_STATE
         self._bad_states = plumbing.LogThrottle(5.0)   # one line per kind of bad state per 5 s
         self._bridge_status: str | None = None          # the latest firebird/status, stored by its callback
         self._new_statuses: list[str] = []              # every one since the last tick, in order
@@ -116,8 +128,8 @@ class AgentNode(Node):
         self.q_pub = self.create_publisher(ifc.Q_VALUES.msg_type, ifc.Q_VALUES.name, ifc.Q_VALUES.pub_qos())
         self.transition_pub = self.create_publisher(ifc.TRANSITION.msg_type, ifc.TRANSITION.name,
                                                     ifc.TRANSITION.pub_qos())
-        states = self.create_subscription(ifc.GRID_STATE.msg_type, ifc.GRID_STATE.name, self._on_state,
-                                          ifc.GRID_STATE.sub_qos())
+        states = self.create_subscription(state_topic.msg_type, state_topic.name, self._on_state,
+                                          state_topic.sub_qos())
         self.state_topic = states.topic_name
         # In a composed process (a container with perception) the state comes as an array.
         self._detach = composition.attach(self.state_topic, self._on_state_array)
@@ -142,13 +154,18 @@ class AgentNode(Node):
             self.get_logger().info(f"follow mode: waiting for weights on {ifc.WEIGHTS.absolute(p.learner_namespace)}")
         else:
             self.get_logger().info(f"{p.mode} mode with {self.metadata.get('network_shape')} "
-                                   f"({p.policy or 'random weights'}); waiting for /grid_state and /move_done")
+                                   f"({p.policy or 'random weights'}); waiting for {self.state_topic} and /move_done")
 
     @staticmethod
     def _check(p) -> None:
         name = "agent"
         plumbing.require(p.mode in ("infer", "train", "follow"), name,
                          f"mode must be infer, train or follow, got {p.mode!r}")
+        plumbing.require(p.state in ("", "overhead", "onboard"), name,
+                         f"state must be overhead, onboard or '' (the policy's), got {p.state!r}")
+        plumbing.require(p.state != "onboard" or p.mode == "infer", name,
+                         f"mode {p.mode} on the on-board state is not built yet: the on-board graph runs mode infer "
+                         "(train an onboard policy with `ros2 run gridnav_agent trainer -p preset:=onboard`)")
         for key in ("state_timeout", "move_timeout"):
             value = getattr(p, key)
             plumbing.require(math.isfinite(value) and value > 0, name,
@@ -225,7 +242,7 @@ class AgentNode(Node):
             return   # a node of this process hands the same states over as arrays (_on_state_array)
         spec = self.spec
         try:
-            bits = ifc.read_state(msg, spec.rows, spec.cols, spec.bits_per_cell)
+            bits = ifc.read_state(msg, spec.rows, spec.cols, self.bits)
         except ifc.StateError as exc:
             plumbing.throttled(self, self._bad_states, exc.kind, f"{self.state_topic} {exc}; ignored", error=True)
             return
@@ -233,12 +250,12 @@ class AgentNode(Node):
         self._take_state(bits, info.get("source_timestamp") if isinstance(info, dict) else None)
 
     def _on_state_array(self, bits: np.ndarray, sent_ns: int) -> None:
-        if bits.shape != (self.spec.n_features,):
+        if bits.shape != (self.spec.n_cells * self.bits,):
             raise ValueError(f"a state of {bits.shape} for a {self.spec.rows}x{self.spec.cols} arena")
         self._take_state(np.array(bits, dtype=np.uint8), sent_ns)   # its own copy: it outlives the call
 
     def _take_state(self, bits: np.ndarray, sent_ns: int | None) -> None:
-        problem = state_problem(self.spec, bits)
+        problem = self.state_problem(self.spec, bits)
         if problem is not None:
             kind, text = problem
             plumbing.throttled(self, self._bad_states, kind, f"{self.state_topic}: {text}; ignored", error=True)

@@ -29,6 +29,7 @@ import torch
 from gridnav_core import transitions
 from gridnav_core.gridworld import Cell, GridSpec
 from gridnav_core.interfaces import ABORTED
+from gridnav_core.onboard import OnboardLayout
 
 from .learner import DQNLearner, linear_schedule
 from .networks import Featurizer, WholeState
@@ -243,6 +244,85 @@ class EpisodeTracker:
         self.episode += 1
         self.in_episode = False
         self._ended_on = obs.copy()
+        return EpisodeSummary(self.episode, outcome, self.steps, self.ret)
+
+
+def onboard_state_problem(spec: GridSpec, bits: np.ndarray) -> tuple[str, str] | None:
+    """:func:`state_problem` for an on-board state (rows x cols x 4): its overhead bits must be a picture."""
+    layout = OnboardLayout(spec)
+    return state_problem(spec, layout.overhead(np.asarray(bits).reshape(1, -1))[0])
+
+
+class OnboardEpisodeTracker:
+    """Episodes read off the on-board states (``onboard/grid_state``), one step per action: a turn or a drive.
+
+    The mapper's state says where the robot believes it stands and what it has seen: the agent
+    bit on the goal line is a success, on a known obstacle a collision, ``max_steps`` actions a
+    timeout (turns count, as the on-board grid world and the sim count them). A new map (fewer
+    cells seen than before, or the robot more than a cell away) is a new episode: after a
+    timeout the agent waits for it; during an episode it ends that one as ``unseen``. No
+    transitions: learning on the on-board state is the trainer's (gridnav_sim.onboard).
+    """
+
+    def __init__(self, spec: GridSpec):
+        self.spec, self.layout = spec, OnboardLayout(spec)
+        self.episode = 0
+        self.steps = 0
+        self.ret = 0.0
+        self.in_episode = False
+        self._acted: tuple[Cell, int] | None = None   # (cell, seen count) the last action was chosen on
+        self._ended: tuple[Cell, int] | None = None   # where the last episode ended without a terminal state
+
+    def _read(self, obs):
+        agent, obstacles, seen = self.layout.decode(obs)
+        return agent, frozenset(obstacles), int(np.count_nonzero(seen))
+
+    def _new_map(self, agent: Cell, seen: int, before: tuple[Cell, int]) -> bool:
+        cell, count = before
+        return seen < count or max(abs(agent[0] - cell[0]), abs(agent[1] - cell[1])) > 1
+
+    def observe(self, obs: np.ndarray) -> tuple[None, EpisodeSummary | None, bool]:
+        agent, obstacles, seen = self._read(obs)
+        if agent is None:
+            return None, None, False
+        terminal = agent in obstacles or self.spec.is_goal(agent)
+        summary = None
+        if self.in_episode and self._acted is not None:
+            if self._new_map(agent, seen, self._acted):
+                summary = self._finish("unseen", None)
+            else:
+                self.steps += 1
+                self._acted = None
+                if terminal or self.steps >= self.spec.max_steps:
+                    outcome = "success" if self.spec.is_goal(agent) else "collision" if terminal else "timeout"
+                    return None, self._finish(outcome, None if terminal else (agent, seen)), False
+        if not self.in_episode:
+            if terminal or (self._ended is not None and not self._new_map(agent, seen, self._ended)):
+                return None, summary, False
+            self.in_episode, self.steps, self.ret, self._ended = True, 0, 0.0, None
+        return None, summary, True
+
+    def acted(self, obs: np.ndarray, action: int) -> None:
+        agent, _, seen = self._read(obs)
+        self._acted = (agent, seen)
+
+    def abandon_move(self) -> None:
+        self._acted = None
+
+    def abort(self) -> EpisodeSummary | None:
+        if not self.in_episode:
+            return None
+        self._acted = None
+        self.episode += 1
+        self.in_episode = False
+        self._ended = None
+        return EpisodeSummary(self.episode, ABORTED, self.steps, self.ret)
+
+    def _finish(self, outcome: str, ended: tuple[Cell, int] | None) -> EpisodeSummary:
+        self.episode += 1
+        self.in_episode = False
+        self._acted = None
+        self._ended = ended
         return EpisodeSummary(self.episode, outcome, self.steps, self.ret)
 
 

@@ -65,6 +65,10 @@ ENTRY_KEYS = {"name", "executable", "command", "arguments", "parameters", "modes
 TRAIN_HINT = ("train one first, for example\n"
               "    ros2 run gridnav_agent trainer --ros-args -p preset:=fast -p episodes:=20000 -p run_dir:=runs/fast\n"
               "  then start bringup in the folder that holds runs/, or pass --policy PATH")
+#: The same for the on-board graph (its agent reads the on-board state: an onboard policy).
+ONBOARD_TRAIN_HINT = ("train an onboard policy first, for example\n"
+                      "    ros2 run gridnav_agent trainer --ros-args -p preset:=onboard -p max_obstacles:=24 "
+                      "-p run_dir:=runs/onboard\n  then pass --policy runs/onboard/policy.pt")
 
 
 # --------------------------------------------------------------------- planning
@@ -198,7 +202,9 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
         if fill.setting:
             settings[fill.setting] = values[fill.placeholder]
     if any(v == "{policy}" for e in chosen for v in e["parameters"].values()):
-        settings["policy"] = resolve_policy(args.policy or data.get("policy"), cwd)
+        onboard = any(e["name"] == "agent" and e["parameters"].get("state") == "onboard" for e in chosen)
+        settings["policy"] = resolve_policy(args.policy or data.get("policy"), cwd,
+                                            ONBOARD_TRAIN_HINT if onboard else TRAIN_HINT)
     for e in chosen:
         if e.get("time_scaled"):
             defaults = config.ros_parameters(e["defaults_file"], e["name"]) if e.get("defaults_file") else {}
@@ -241,16 +247,16 @@ def plan_graph(args, data: dict, path: Path, cwd: Path, declared=modes.MODES) ->
     return chosen, settings
 
 
-def resolve_policy(given, cwd: Path) -> Path:
+def resolve_policy(given, cwd: Path, hint: str = TRAIN_HINT) -> Path:
     if given:
         policy = Path(given).expanduser()
         policy = policy if policy.is_absolute() else cwd / policy
         if not policy.is_file():
-            raise BringupError(f"policy file {policy} does not exist; {TRAIN_HINT}")
+            raise BringupError(f"policy file {policy} does not exist; {hint}")
         return policy
     policy = newest_policy(cwd)
     if policy is None:
-        raise BringupError(f"no trained policy: no runs/*/policy.pt under {cwd} and no --policy given; {TRAIN_HINT}")
+        raise BringupError(f"no trained policy: no runs/*/policy.pt under {cwd} and no --policy given; {hint}")
     return policy
 
 
@@ -770,6 +776,9 @@ class Bringup:
         elif "cost" in record:
             cost, optimal = record.get("cost", float("nan")), record.get("optimal_cost", float("nan"))
             text += f", cost {cost:.2f} (optimal {optimal:.2f})"
+        if record.get("pose_error_cells") is not None:   # the on-board graph: the mapper's estimate against the truth
+            text += (f"; pose error {record['pose_error_cells']:.2f} cells at the last rest (max "
+                     f"{record['pose_error_max_cells']:.2f}, heading max {record['heading_error_max_deg']:.1f} deg)")
         self.say(text)
 
     def _on_signal(self, signum, frame) -> None:
@@ -830,6 +839,12 @@ class Bringup:
                                                                  {"success", "collision", "timeout"})
             parts = ", ".join(f"{outcomes.count(o)} {o}" for o in kinds)
             self.say(f"{len(outcomes)} episodes: {parts}")
+            errors = [e for e in self.episodes if e.get("pose_error_cells") is not None]
+            if errors:
+                self.say(f"final pose error {errors[-1]['pose_error_cells']:.2f} cells (the mapper's estimate at the "
+                         f"last rest against the sim's truth; max over the episodes "
+                         f"{max(e['pose_error_max_cells'] for e in errors):.2f} cells, heading "
+                         f"{max(e['heading_error_max_deg'] for e in errors):.1f} deg)")
         for child in self.children:
             beat = child.heartbeat
             if beat is not None and beat.beats:

@@ -203,6 +203,20 @@ def compose(chosen: list[dict], path) -> list[dict]:
     return [*chosen[:first], merged, *(e for e in chosen[first:] if e["name"] not in COMPOSED)]
 
 
+#: The on-board graph's nodes (config/bringup.yaml): they take perception's place.
+ONBOARD_NODES = ("onboard_perception", "mapper")
+#: What the agent's hold under --record waits for, in the on-board graph instead of the overhead one's.
+ONBOARD_TOPICS = {"grid_state": "onboard/grid_state", "camera/image_raw": "onboard/image_raw"}
+
+
+def onboard_topics(chosen: list[dict], path) -> list[dict]:
+    """``chosen`` with the agent's ``record_first`` topics those of the on-board graph (--record --onboard)."""
+    for e in chosen:
+        if "record_first" in e:
+            e["record_first"] = [ONBOARD_TOPICS.get(str(t), t) for t in e["record_first"]]
+    return chosen
+
+
 def _camera_source(source: str) -> str | None:
     if not source.strip():
         return "--camera needs a SOURCE: /dev/video0, an index such as 0, a video file or a stream URL"
@@ -250,6 +264,19 @@ MODES: tuple[Mode, ...] = (
                             alone="is the console's address and goes with --console"),),
          check_value=_tcp_port("--console", CONSOLE_DEFAULT),
          enables=(CONSOLE,), sets={CONSOLE: {"port": OptionValue(), "bind": OptionValue("console_bind")}}),
+    Mode(option=Option("--onboard", "the robot's own forward camera instead of the overhead one (sim world grid, "
+                       "serial mode): the sim renders onboard/image_raw, onboard_perception and the mapper take "
+                       "perception's place (map, onboard/grid_state, robot_pose), the agent runs an onboard policy "
+                       "(--policy) and the bridge turns, looks, drives", {"action": "store_true"}),
+         refuses=(Refusal("--camera", "is the overhead camera's real-robot graph; --onboard renders the robot's own "
+                          "camera in the sim"),
+                  Refusal("--mode", "is the sim's; --onboard runs in serial mode (the bridge plays turn, look, drive)"),
+                  Refusal("--compose", "composes the overhead graph's nodes; --onboard runs its nodes as processes"),
+                  Refusal("--console", "shows the overhead graph; the on-board graph has no console view yet")),
+         enables=ONBOARD_NODES, replaces=("perception",),
+         sets={SIM: {"camera": "onboard"}, "firebird_bridge": {"turn_look_drive": True},
+               "agent": {"state": "onboard"}},
+         reshape=onboard_topics),
     Mode(option=Option("--compose", "run the frames' producer (sim or camera), perception and the agent as nodes "
                        "of one process (gridnav_core's container): frames and states go between them as arrays, "
                        "not through DDS (loop latency: docs/interfaces.md)", {"action": "store_true"}),

@@ -128,7 +128,8 @@ CAMERA_IMAGE = Topic("camera/image_raw", "sensor_msgs/msg/Image", CAMERA_WRITER,
 GRID_STATE = Topic("grid_state", "std_msgs/msg/UInt8MultiArray", NEWEST, "perception", "agent",
                    "the grid state: layout dims rows, cols, bits; rows x cols x bits bytes of 0/1",
                    reader_qos=COMMANDS)
-ROBOT_POSE = Topic("robot_pose", "geometry_msgs/msg/Pose2D", NEWEST, "perception", "firebird_bridge",
+ROBOT_POSE = Topic("robot_pose", "geometry_msgs/msg/Pose2D", NEWEST, "perception (the mapper on board)",
+                   "firebird_bridge",
                    "x column, y row (cells), theta clockwise from north (rad, in (-pi, pi])",
                    reader_qos=NEWEST_BEST_EFFORT)
 ACTION = Topic("action", "std_msgs/msg/UInt8", COMMANDS, "agent", "firebird_bridge (sim in direct mode)",
@@ -150,6 +151,31 @@ SIM_POSE = Topic("sim/pose", "geometry_msgs/msg/Pose2D", GROUND_TRUTH, "sim", "t
                  "ground truth: the pose as drawn in each frame")
 SIM_GRID_STATE = Topic("sim/grid_state", "std_msgs/msg/UInt8MultiArray", GROUND_TRUTH, "sim", "tests",
                        "ground truth: the grid state of each frame, laid out as /grid_state")
+
+# ------------------------------------------------------------------ the on-board camera's graph (bringup --onboard)
+ONBOARD_IMAGE = Topic("onboard/image_raw", "sensor_msgs/msg/Image", CAMERA_WRITER, "sim (camera: onboard) or the "
+                      "robot's camera", "onboard_perception",
+                      "the robot's own forward camera: bgr8 (rgb8 accepted), the size camera_info gives",
+                      reader_qos=IMAGE)
+ONBOARD_CAMERA_INFO = Topic("onboard/camera_info", "sensor_msgs/msg/CameraInfo", latched(), "sim (camera: onboard) "
+                            "or the robot's camera", "onboard_perception",
+                            "the forward camera's intrinsics (K, plumb_bob D) and frame size; latched")
+ONBOARD_OBSERVATION = Topic("onboard/observation", "nav_msgs/msg/OccupancyGrid", NEWEST, "onboard_perception",
+                            "mapper", "one frame's local observation in the robot's frame 'base_link' (x ahead, "
+                            "y left, m): -1 unseen, 0 free floor, 100 a block or off the board; stamped as its frame")
+MAP = Topic("map", "nav_msgs/msg/OccupancyGrid", latched(), "mapper", "people, RViz, Foxglove",
+            "what the robot knows so far: -1 unknown, 0 free, 100 obstacle; frame 'arena', 0.25 m cells, as "
+            "viz/occupancy")
+ONBOARD_GRID_STATE = Topic("onboard/grid_state", "std_msgs/msg/UInt8MultiArray", NEWEST, "mapper",
+                           "agent (an onboard policy)",
+                           "the on-board state after each look: layout dims rows, cols, bits (4: agent, goal, "
+                           "obstacle, unseen; gridnav_core.onboard)", reader_qos=COMMANDS)
+FIREBIRD_MOVE = Topic("firebird/move", "std_msgs/msg/String", COMMANDS, "firebird_bridge", "mapper",
+                      "one JSON object per executed move: move, action, turn_rad (clockwise), drive_s, drive_cells, "
+                      "started, ended (s, ROS clock), aborted")
+INITIAL_POSE = Topic("initial_pose", "geometry_msgs/msg/Pose2D", latched(), "sim (camera: onboard), or a person",
+                     "mapper", "where the robot was put down for an episode (x column, y row, cells; theta): the "
+                     "mapper starts a new map from it")
 
 # ------------------------------------------------------------------ watching and keeping
 CAMERA_INFO = Topic("camera/camera_info", "sensor_msgs/msg/CameraInfo", IMAGE, "camera, sim (when read)",
@@ -192,7 +218,8 @@ LEARNER_SET_LEARNING = Service("learner/set_learning", "std_srvs/srv/SetBool", "
 
 TOPICS = (CAMERA_IMAGE, GRID_STATE, ROBOT_POSE, ACTION, MOVE_DONE, FIREBIRD_STATUS, AGENT_EPISODE, TRAINER_PROGRESS,
           SIM_EPISODE, SIM_SERIAL_PORT, SIM_POSE, SIM_GRID_STATE, CAMERA_INFO, Q_VALUES, DEBUG_IMAGE, DIAGNOSTICS,
-          OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS, LEARNER_STATUS)
+          OCCUPANCY, PATH, MARKERS, TRANSITION, WEIGHTS, LEARNER_STATUS, ONBOARD_IMAGE, ONBOARD_CAMERA_INFO,
+          ONBOARD_OBSERVATION, MAP, ONBOARD_GRID_STATE, FIREBIRD_MOVE, INITIAL_POSE)
 SERVICES = (RESET, ABORT_EPISODE, SET_LEARNING, AGENT_PAUSE, AGENT_ABORT, ESTOP, LEARNER_SET_LEARNING)
 
 # ------------------------------------------------------------------ managed (lifecycle) nodes

@@ -20,6 +20,10 @@ the poses before and after it, more than 90 degrees from the heading it drove on
 During a move the motion byte in force is written again every ``resend_period``, so a
 firmware with a command timeout keeps a healthy move going and stops a stalled one.
 
+Each executed move (and the played part of one cut short) goes out on ``firebird/move`` (JSON:
+the turn, the cells driven, when), for a mapper's dead reckoning. With ``turn_look_drive`` (the
+on-board graph) an action the robot does not face only turns it; one it faces drives.
+
 Callbacks only store. One motion timer plays the plan of the current move
 (:class:`~gridnav_firebird.motion.PlanRun`) byte by byte at its times; a
 tick timer runs the watchdog and reads the firmware's echo; a reconnect
@@ -31,6 +35,8 @@ from __future__ import annotations
 
 import math
 import time
+
+import json
 
 from geometry_msgs.msg import Pose2D
 from rclpy.clock import Clock, ClockType
@@ -71,6 +77,8 @@ DESCRIPTIONS = {
     "heading_check_min_cells": "after a drive that moved the measured position at least this many cells, a "
                                "displacement more than 90 deg from the heading driven on engages the emergency stop; "
                                "0: no check",
+    "turn_look_drive": "true: an action the robot does not face only turns it (the on-board camera looks, the agent "
+                       "confirms), one it faces drives; false: turn and drive",
     "diagnostics_period_s": "seconds between two /diagnostics reports; 0: none",
     "autostart": "configure and activate at start (a lifecycle node on its own); false: wait for a manager "
                  "(bringup, `ros2 lifecycle set`)",
@@ -117,6 +125,8 @@ class FirebirdBridge(ManagedNode):
         # Plain publishers and the stop's service: the status and the emergency stop work in every state.
         self.pub_done = self.create_publisher(UInt32, ifc.MOVE_DONE.name, ifc.MOVE_DONE.pub_qos())
         self.pub_status = self.create_publisher(String, ifc.FIREBIRD_STATUS.name, ifc.FIREBIRD_STATUS.pub_qos())
+        self.pub_move = self.create_publisher(String, ifc.FIREBIRD_MOVE.name, ifc.FIREBIRD_MOVE.pub_qos())
+        self._move_started = 0.0   # ROS clock seconds when the move under way began
         self.create_subscription(ifc.ACTION.msg_type, ifc.ACTION.name, self._on_action, ifc.ACTION.sub_qos())
         self.create_subscription(Pose2D, ifc.ROBOT_POSE.name, self._on_pose, ifc.ROBOT_POSE.sub_qos())
         self.create_service(ifc.ESTOP.srv_type, ifc.ESTOP.name, self._on_estop)
@@ -222,6 +232,9 @@ class FirebirdBridge(ManagedNode):
     def _abort_move(self) -> bool:
         """Drop the move under way or waiting (not counted); True if there was one."""
         aborted = self._run is not None or self._pending is not None
+        if self._run is not None and self.byte_map is not None:
+            turn, distance = motion.executed(self._run.plan, time.monotonic() - self._run.start, self.byte_map)
+            self._publish_move(self._run.plan, turn, distance, aborted=True)
         self._run = None
         self._pending = None
         self._drive_from = None
@@ -322,7 +335,11 @@ class FirebirdBridge(ManagedNode):
         if self.params.aim == "cell_centre" and source == "pose":
             position = self._pose[1], self._pose[2]
             source = f"pose at ({position[0]:.2f}, {position[1]:.2f})"
-        plan = motion.plan_move(heading, action, self.calibration, self.byte_map, position)
+        if self.params.turn_look_drive:
+            plan = motion.turn_or_drive(heading, action, self.calibration, self.byte_map)
+        else:
+            plan = motion.plan_move(heading, action, self.calibration, self.byte_map, position)
+        self._move_started = self._ros_seconds()
         self.tracker.reset(plan.start_heading)
         self.tracker.apply(plan)
         self._run = motion.PlanRun(plan, now)
@@ -336,12 +353,24 @@ class FirebirdBridge(ManagedNode):
             + ", ".join(f"{self._name(s.byte)} {s.duration:.2f} s" for s in plan.segments))
 
     def _finish_move(self, now: float) -> None:
+        self._publish_move(self._run.plan, self._run.plan.turn, self._run.plan.distance, aborted=False)
         self._run = None
         self._last_activity = now
         self.moves_done += 1
         self.pub_done.publish(UInt32(data=self.moves_done))
         self._update_status()
         self._check_drive()
+
+    def _ros_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _publish_move(self, plan: motion.Plan, turn: float, distance: float, aborted: bool) -> None:
+        """firebird/move: what this move did, for dead reckoning (the mapper); before move_done."""
+        drive_s = sum(s.duration for s in plan.segments if s.byte == self.byte_map.forward)
+        self.pub_move.publish(String(data=json.dumps({
+            "move": self.moves_done + 1, "action": plan.action, "turn_rad": round(turn, 6),
+            "drive_cells": round(distance, 6), "drive_s": round(drive_s, 4), "started": self._move_started,
+            "ended": self._ros_seconds(), "aborted": aborted})))
 
     def _check_drive(self) -> None:
         """Did the drive go where the bridge believed it headed? If not, the latched stop, with what to check."""

@@ -187,6 +187,35 @@ def plan_move(heading: float, action, calibration: Calibration, byte_map: ByteMa
     return Plan(action, tuple(segments), turned, distance, start, normalize(start + turned))
 
 
+def turn_or_drive(heading: float, action, calibration: Calibration, byte_map: ByteMap = ByteMap()) -> Plan:
+    """Turn, look, drive (the on-board camera): a move is a turn or a drive, never both.
+
+    Facing ``action``'s heading (within half a step, 22.5 degrees), the robot drives, as
+    :func:`plan_move` plans it (a small turn first when the heading is off by more than
+    ``min_turn_time`` allows); otherwise it only turns there and stops, so a camera on it
+    can look before it commits (the agent then confirms the heading, or chooses again).
+    """
+    full = plan_move(heading, action, calibration, byte_map)
+    if abs(full.turn) < STEP / 2:
+        return full
+    return Plan(full.action, (full.segments[0], Segment(byte_map.stop, 0.0)), full.turn, 0.0, full.start_heading,
+                full.end_heading)
+
+
+def executed(plan: Plan, elapsed: float, byte_map: ByteMap = ByteMap()) -> tuple[float, float]:
+    """(turn in radians, cells driven) of ``plan`` after ``elapsed`` seconds of it (a move cut short)."""
+    turn = distance = 0.0
+    t = 0.0
+    for seg in plan.segments:
+        part = min(max(elapsed - t, 0.0), seg.duration)
+        if seg.duration > 0 and seg.byte in (byte_map.left, byte_map.right):
+            turn += plan.turn * part / seg.duration
+        elif seg.duration > 0 and seg.byte == byte_map.forward:
+            distance += plan.distance * part / seg.duration
+        t += seg.duration
+    return turn, distance
+
+
 class HeadingTracker:
     """Dead reckoning of the heading when no pose is available: the plans' turns, added up."""
 

@@ -22,6 +22,11 @@ episode. ``sim/pose`` and ``sim/grid_state`` are the ground truth of each
 frame, for tests only: the pose as drawn, and the state of the cell that holds
 its centre.
 
+With ``camera: onboard`` (serial mode) the frames are the robot's own forward camera instead, on
+``onboard/image_raw`` with ``onboard/camera_info``; each episode's start goes out on
+``initial_pose`` and the mapper's ``robot_pose`` is held against the truth
+(:mod:`gridnav_sim.onboard_view`).
+
 Callbacks only store (the action, a refusal); timers act. The reset service
 acts at once, since it must answer with the new episode.
 """
@@ -52,10 +57,12 @@ from .physical.arena import ContinuousArena, WorldConfig
 from .physical.camera import CameraModel, CameraNoise, marker_discs
 from .planner import plan
 from .scene import overhead_renderer
+from .onboard_view import OnboardView
 
 NODE_NAME = "sim"
 PARAMETER_FILE = "sim.yaml"
 MODES = ("direct", "serial")
+CAMERAS = ("overhead", "onboard")
 
 DESCRIPTIONS = {
     "scenario": "scenario of Tables II-IV: fixed-fixed, fixed-dynamic or dynamic-dynamic",
@@ -64,7 +71,9 @@ DESCRIPTIONS = {
     "seed": "seed of the episodes' layouts and of the physical robot's and camera's noise; -1: fresh",
     "mode": "direct: take /action and move one grid step; serial: move by the bytes on the pseudo-terminal",
     "world": "grid: ideal motion and camera; physical: the noisy robot, footprint collisions, noisy camera",
-    "camera_rate": "camera frames per second (wall time) on /camera/image_raw",
+    "camera_rate": "camera frames per second (wall time) on /camera/image_raw (onboard/image_raw)",
+    "camera": "overhead: the arena's camera on camera/image_raw; onboard: the robot's own forward camera on "
+              "onboard/image_raw (serial mode only)",
     "time_scale": "speed-up of the world against the wall clock (the bridge's durations must be divided by it)",
     "auto_reset": "start the next episode by itself reset_pause after one ends",
     "reset_pause": "seconds (at time_scale 1) the end of an episode stays in view before the next starts",
@@ -158,7 +167,8 @@ class SimNode(Node):
         now = time.monotonic()
         if p.mode == "serial":
             self.arena: Arena = ContinuousArena(self.spec, WorldConfig.from_config(p.world), seed=robot_seed,
-                                                time_scale=self.scale, start_time=now)
+                                                time_scale=self.scale, start_time=now,
+                                                count_turns=p.camera == "onboard")
         else:
             self.arena = GridArena(self.spec, p.move_duration / self.scale, label=p.world)
         self.episodes = 0              # episodes started
@@ -172,7 +182,10 @@ class SimNode(Node):
         # bridge's parting stop byte still reaches its serial line, as it would a real robot's.
         self.orphan_grace_s = 1.0 if p.mode == "serial" else 0.0
 
-        self.pub_image = self.create_publisher(Image, ifc.CAMERA_IMAGE.name, ifc.CAMERA_IMAGE.pub_qos())
+        # The on-board camera (camera: onboard): the robot's view, the initial poses, the pose error.
+        self.onboard = OnboardView(self, self.spec) if p.camera == "onboard" else None
+        image_topic = ifc.ONBOARD_IMAGE if self.onboard is not None else ifc.CAMERA_IMAGE
+        self.pub_image = self.create_publisher(Image, image_topic.name, image_topic.pub_qos())
         # A perception node of this process (a container) takes the frame as an array, not a message.
         self.image_topic = self.pub_image.topic_name
         self._withdraw_frames = composition.offer(self.image_topic)
@@ -207,6 +220,9 @@ class SimNode(Node):
     def _check(p) -> None:
         require(p.mode in MODES, NODE_NAME, f"mode must be one of {', '.join(MODES)}, got {p.mode!r}")
         require(p.world in WORLDS, NODE_NAME, f"world must be one of {', '.join(WORLDS)}, got {p.world!r}")
+        require(p.camera in CAMERAS, NODE_NAME, f"camera must be one of {', '.join(CAMERAS)}, got {p.camera!r}")
+        require(p.camera != "onboard" or p.mode == "serial", NODE_NAME,
+                "camera onboard needs mode serial (the bridge plays turn, look, drive)")
         for name in ("camera_rate", "time_scale", "poll_rate", "log_throttle_s"):
             value = getattr(p, name)
             require(math.isfinite(value) and value > 0, NODE_NAME, f"{name} must be a positive number, got {value}")
@@ -236,10 +252,14 @@ class SimNode(Node):
                   "optimal_cost": optimal}
         self.get_logger().info(f"episode {self.episodes}: start {start}, obstacles {sorted(obstacles)}, "
                                f"optimal cost {optimal:.2f}")
+        if self.onboard is not None:
+            self.onboard.episode_started(self.arena.shown_pose())
         return layout
 
     def _finish_episode(self, record: EpisodeRecord, now: float) -> None:
         self.finished += 1
+        if self.onboard is not None:
+            record.extra.update(self.onboard.episode_errors())
         self.pub_episode.publish(String(data=json.dumps(record.to_dict())))
         self.get_logger().info(f"episode {record.episode}: {record.outcome} after {record.moves} moves, "
                                f"cost {record.cost:.2f} (optimal {record.optimal_cost:.2f})")
@@ -278,6 +298,8 @@ class SimNode(Node):
         now = time.monotonic()
         self.input.feed(now, self.arena)
         self._advance(now)
+        if self.onboard is not None and not self.arena.done:
+            self.onboard.compare(self.arena)
         if self._reset_at is not None and now >= self._reset_at:
             self._start_episode(now)
 
@@ -294,6 +316,12 @@ class SimNode(Node):
         now = time.monotonic()
         self._advance(now)   # the frame shows the world as it is now
         pose = self.arena.shown_pose()
+        if self.onboard is not None:
+            if self.onboard.render(pose, self.arena.obstacles, self.get_clock().now(), self.pub_image):
+                self.frames += 1
+            self.pub_pose.publish(Pose2D(x=float(pose.x), y=float(pose.y),
+                                         theta=float(math.remainder(pose.heading, 2 * math.pi))))
+            return
         frame = self.renderer.render(pose.x, pose.y, pose.heading, self.arena.obstacles)
         self.frames += 1
         dt = (now - self._last_frame) * self.scale
@@ -330,6 +358,8 @@ class SimNode(Node):
         values = {"mode": p.mode, "world": p.world, "scenario": p.scenario, "episode": arena.episode,
                   "moves": arena.moves, "episode over": arena.done, "episodes finished": self.finished,
                   "fps": self._fps.rate(self.frames), "time_scale": self.scale}
+        if self.onboard is not None:
+            values.update(self.onboard.report())
         if p.mode == "serial":
             values["serial port"] = self.input.device_path
         else:
@@ -341,6 +371,8 @@ class SimNode(Node):
     def close(self) -> None:
         """Close the pseudo-terminal (the bridge sees the cable pulled); gridnav_core.node.run calls this."""
         self._withdraw_frames()
+        if self.onboard is not None:
+            self.onboard.close()
         if self._closed:
             return
         self._closed = True

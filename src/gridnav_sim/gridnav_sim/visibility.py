@@ -3,7 +3,7 @@
 One visibility model for everything that works from the robot's own view (training, the
 baselines, the tests, a renderer's check). The camera's geometry is ``config/onboard.yaml``;
 the height of the obstacle blocks it sees is there too (``scene``); the metric scale and the
-blocks' side are ``config/arena.yaml``'s (``arena.cell_size_m``, ``obstacle_side_m``).
+blocks' side are ``config/gridnav.yaml``'s ``arena.cell_size_m`` and ``config/arena.yaml``'s ``obstacle_side_m``.
 
 **The rule.** Coordinates are the physical model's: ``x`` along the columns, ``y`` along
 the rows, in cell units, heading ``h`` clockwise from north (towards row 0), so "ahead" is
@@ -62,7 +62,7 @@ class OnboardCamera:
     width_px: int
     height_px: int
     range_cells: float
-    cell_size_m: float          # config/arena.yaml arena.cell_size_m
+    cell_size_m: float          # config/gridnav.yaml arena.cell_size_m
     obstacle_side_m: float      # config/arena.yaml arena.obstacle_side_m
     obstacle_height_m: float    # config/onboard.yaml scene.obstacle_height_m
 

@@ -194,8 +194,11 @@ class ContinuousArena(Arena):
     """
 
     def __init__(self, spec: GridSpec, world: WorldConfig, *, seed=None, time_scale: float = 1.0,
-                 start_time: float = 0.0):
+                 start_time: float = 0.0, count_turns: bool = False):
         super().__init__(spec)
+        # Turn, look, drive (the on-board camera): a move is a turn or a drive, and the step
+        # limit counts both, as the on-board grid world does (gridnav_sim.onboard).
+        self.count_turns = count_turns
         self.world = world
         self.label = world.name
         self.mode = "serial"
@@ -319,6 +322,8 @@ class ContinuousArena(Arena):
             self.moves += 1
             self.cost += move_cost(self.spec, self.robot.pose.heading)
             self._bumped_this_move = False
+        elif name in ("left", "right") and self.count_turns:
+            self.moves += 1
         elif name == "stop":
             # The step limit counts finished moves: the stop after the last one ends the episode
             # once the robot is still, unless the goal or an obstacle ends it first.
