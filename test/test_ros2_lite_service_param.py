@@ -177,13 +177,13 @@ def test_param_verbs_and_reset_against_the_sim(domain_id, tmp_path):
         assert ok(ros2(domain_id, "param", "get", "sim", "camera_rate")) == "Double value is: 7.5\n"
         assert ok(ros2(domain_id, "param", "get", "/sim", "mode", "--hide-type")) == "direct\n"
         assert failed(ros2(domain_id, "param", "get", "/sim", "camera_rat"), 1) == \
-            "ros2 param get: error: node /sim has no parameter 'camera_rat'; did you mean camera_rate?"
+            "ros2 param get: error: node /sim has no parameter 'camera_rat'; did you mean camera_rate or camera?"
         # gridnav nodes read these only at start-up; the node says so, and the value stays.
         assert failed(ros2(domain_id, "param", "set", "/sim", "camera_rate", "30"), 1) == \
             "ros2 param set: error: setting parameter camera_rate of /sim failed: " \
             "Trying to set a read-only parameter: camera_rate."
         typed = ok(ros2(domain_id, "param", "list", "/sim", "--param-type", "--filter", "camera"))
-        assert typed == "  camera_rate (type: double)\n"
+        assert typed == "  camera (type: string)\n  camera_rate (type: double)\n"
 
         dump = ok(ros2(domain_id, "param", "dump", "/sim"))
         params = yaml.safe_load(dump)["/sim"]["ros__parameters"]
