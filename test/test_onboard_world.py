@@ -149,3 +149,32 @@ def test_a_reset_world_keeps_playing_with_fresh_knowledge():
             fresh[np.arange(len(restarted)), world.cell[restarted]] = True
             assert np.array_equal(world.seen[restarted], fresh)
     assert finished > 64
+
+
+def test_the_sim_scores_each_rest_of_the_robot_by_the_mapper_s_last_estimate_in_it():
+    from types import SimpleNamespace
+
+    from gridnav_sim.onboard_view import RestingPoseError
+
+    def at(x, y, heading=0.0):
+        return SimpleNamespace(x=x, y=y, heading=heading)
+
+    book = RestingPoseError()
+    book.episode_started((2.5, 7.5, 0.0))
+    book.tick((1.5, 3.5, 0.0), True, at(2.5, 7.5))   # the episode before's: not this one's yet
+    assert book.episode_errors()["pose_error_max_cells"] is None
+    book.tick((2.5, 7.5, 0.0), True, at(2.5, 7.5))   # the mapper took the initial pose
+    book.tick(None, False, at(2.5, 7.0))              # moving: the rest at the start is scored, 0
+    book.tick((2.5, 7.2, 0.0), False, at(2.5, 6.8))   # estimates while moving are not scored
+    # At rest after the move: first an estimate from before the mapper heard of the move, then its own.
+    book.tick((2.5, 7.5, 0.0), True, at(2.5, 6.5))
+    book.tick((2.5, 6.5, 0.1), True, at(2.5, 6.5))
+    book.tick(None, False, at(2.5, 6.0))
+    errors = book.episode_errors()
+    assert errors["pose_error_max_cells"] == 0.0 and errors["heading_error_max_deg"] == pytest.approx(5.73, abs=0.01)
+    assert len(book.errors) == 2
+    book.tick((3.5, 5.5, 0.0), True, at(2.5, 5.5))    # a rest the mapper got wrong by a cell
+    book.tick(None, False, at(2.5, 5.0))
+    assert book.episode_errors()["pose_error_cells"] == 1.0 and book.max_error_cells == 1.0
+    book.episode_started((0.5, 7.5, 0.0))             # a new episode: its own errors, the run's maximum kept
+    assert book.episode_errors()["pose_error_max_cells"] is None and book.max_error_cells == 1.0

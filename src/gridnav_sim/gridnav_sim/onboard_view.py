@@ -5,9 +5,10 @@ A part of the sim node, not a node: it renders the forward camera of config/onbo
 has them) on ``onboard/image_raw``, latches its intrinsics on ``onboard/camera_info``,
 publishes each episode's start on ``initial_pose`` (the mapper starts a new map from it, as a
 person who puts a real robot down would tell it), and holds the mapper's estimate
-(``robot_pose``) against the truth: the position and heading error whenever the robot stands
-still, on the sim's /diagnostics and in each episode's record (``pose_error_cells``, the last
-one; ``pose_error_max_cells`` and ``heading_error_max_deg`` over the episode).
+(``robot_pose``) against the truth: the position and heading error of each rest of the robot
+(:class:`RestingPoseError`), on the sim's /diagnostics and in each episode's record
+(``pose_error_cells``, the last one; ``pose_error_max_cells`` and ``heading_error_max_deg``
+over the episode).
 
 A frame costs about 80 ms (docs/results/onboard.md): it is rendered on a thread of its own, one
 at a time, so the sim's timers (the serial line's reads, which time the robot's moves) are not
@@ -73,6 +74,59 @@ class OnboardRenderer:
         return self.renderer.render(x, y, heading, obstacles, camera=self.pinhole(x, y, heading), draw_robot=False)
 
 
+class RestingPoseError:
+    """The mapper's estimate against the truth, once per rest of the robot (no ROS).
+
+    While the robot stands still the truth does not change, but the estimates arriving can be
+    older than the move just ended (the mapper has not heard of it yet); the last one before
+    the robot moves again is the mapper's settled view of that rest, since the next move is
+    chosen from the state the mapper published with it. So each rest's error is that of its
+    last estimate, taken when the robot starts moving; the rest after the last move is not
+    scored (the episode is over before the mapper can have heard of that move).
+    """
+
+    def __init__(self):
+        self._initial: tuple[float, float, float] | None = None
+        self._acknowledged = False   # the mapper took this episode's initial pose
+        self._resting: tuple[float, float] | None = None   # this rest's error so far
+        self.errors: list[tuple[float, float]] = []   # (cells, degrees) this episode, one per rest
+        self.last_error: tuple[float, float] | None = None
+        self.max_error_cells = 0.0   # over the run
+
+    def episode_started(self, initial: tuple[float, float, float]) -> None:
+        self._initial = initial
+        self._acknowledged = False
+        self._resting = None
+        self.errors = []
+
+    def tick(self, estimate: tuple[float, float, float] | None, stopped: bool, truth) -> None:
+        """One sim tick: the estimate come since the last one (or None), and the robot's state."""
+        if self._initial is None:
+            return
+        if estimate is not None and not self._acknowledged:
+            # Estimates of the episode before may still be on their way: the mapper's first of this
+            # episode is the initial pose itself.
+            self._acknowledged = all(abs(a - b) < 1e-4 for a, b in zip(estimate, self._initial))
+        if not self._acknowledged:
+            return
+        if stopped:
+            if estimate is not None:
+                cells = math.hypot(estimate[0] - truth.x, estimate[1] - truth.y)
+                degrees = abs(math.degrees(math.remainder(estimate[2] - truth.heading, 2 * math.pi)))
+                self._resting = (cells, degrees)
+        elif self._resting is not None:   # the robot moves on: the rest's last estimate is its error
+            self.last_error, self._resting = self._resting, None
+            self.errors.append(self.last_error)
+            self.max_error_cells = max(self.max_error_cells, self.last_error[0])
+
+    def episode_errors(self) -> dict:
+        if not self.errors:
+            return {"pose_error_cells": None, "pose_error_max_cells": None, "heading_error_max_deg": None}
+        return {"pose_error_cells": round(self.errors[-1][0], 4),
+                "pose_error_max_cells": round(max(e[0] for e in self.errors), 4),
+                "heading_error_max_deg": round(max(e[1] for e in self.errors), 2)}
+
+
 class OnboardView:
     def __init__(self, node, spec: GridSpec):
         self.node, self.spec = node, spec
@@ -84,11 +138,7 @@ class OnboardView:
         node.create_subscription(Pose2D, ifc.ROBOT_POSE.name, self._on_estimate, ifc.ROBOT_POSE.sub_qos())
         self._busy = threading.Lock()
         self._estimate: tuple[float, float, float] | None = None   # stored by the callback
-        self._initial: tuple[float, float, float] | None = None
-        self._acknowledged = False   # the mapper took this episode's initial pose
-        self.errors: list[tuple[float, float]] = []   # (cells, degrees) this episode, at rest
-        self.last_error: tuple[float, float] | None = None
-        self.max_error_cells = 0.0   # over the run
+        self.pose_error = RestingPoseError()
         self._closed = False
 
     # ------------------------------------------------------------------ frames
@@ -118,48 +168,29 @@ class OnboardView:
     # ------------------------------------------------------------------ episodes and the pose error
     def episode_started(self, pose) -> None:
         theta = math.remainder(pose.heading, 2 * math.pi)
-        self._initial = (float(pose.x), float(pose.y), float(theta))
-        self._acknowledged = False
-        self.errors = []
-        self.pub_initial.publish(Pose2D(x=self._initial[0], y=self._initial[1], theta=self._initial[2]))
+        initial = (float(pose.x), float(pose.y), float(theta))
+        self.pose_error.episode_started(initial)
+        self.pub_initial.publish(Pose2D(x=initial[0], y=initial[1], theta=initial[2]))
 
     def _on_estimate(self, msg: Pose2D) -> None:
         if math.isfinite(msg.x) and math.isfinite(msg.y) and math.isfinite(msg.theta):
             self._estimate = (msg.x, msg.y, msg.theta)
 
     def compare(self, arena) -> None:
-        """The newest estimate against the truth, while the robot stands still (the sim's tick)."""
+        """The sim's tick, while an episode is under way: the newest estimate and the robot's state."""
         estimate, self._estimate = self._estimate, None
-        if estimate is None or self._initial is None:
-            return
-        if not self._acknowledged:
-            # Estimates of the episode before may still be on their way: the mapper's first of this
-            # episode is the initial pose itself.
-            self._acknowledged = all(abs(a - b) < 1e-4 for a, b in zip(estimate, self._initial))
-            if not self._acknowledged:
-                return
         robot = getattr(arena, "robot", None)
-        if robot is None or not robot.stopped:
-            return
-        truth = robot.pose
-        cells = math.hypot(estimate[0] - truth.x, estimate[1] - truth.y)
-        degrees = abs(math.degrees(math.remainder(estimate[2] - truth.heading, 2 * math.pi)))
-        self.last_error = (cells, degrees)
-        self.errors.append(self.last_error)
-        self.max_error_cells = max(self.max_error_cells, cells)
+        if robot is not None:
+            self.pose_error.tick(estimate, robot.stopped, robot.pose)
 
     def episode_errors(self) -> dict:
-        if not self.errors:
-            return {"pose_error_cells": None, "pose_error_max_cells": None, "heading_error_max_deg": None}
-        return {"pose_error_cells": round(self.errors[-1][0], 4),
-                "pose_error_max_cells": round(max(e[0] for e in self.errors), 4),
-                "heading_error_max_deg": round(max(e[1] for e in self.errors), 2)}
+        return self.pose_error.episode_errors()
 
     def report(self) -> dict:
-        last = self.last_error
+        last = self.pose_error.last_error
         return {"camera": "onboard", "pose error cells": None if last is None else round(last[0], 4),
                 "heading error deg": None if last is None else round(last[1], 2),
-                "pose error max cells": round(self.max_error_cells, 4)}
+                "pose error max cells": round(self.pose_error.max_error_cells, 4)}
 
     def close(self) -> None:
         self._closed = True
