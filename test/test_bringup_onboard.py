@@ -23,7 +23,12 @@ from gridnav_core import interfaces as ifc
 from launch_harness import NodeProcess
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-TIME_SCALE = 4.0
+# Real time, and the camera at 5 Hz: the sim reads the bridge's bytes on a timer, and the
+# grid world snaps each stop to a cell centre and a 45-degree heading, so a read held up by
+# half a cell's drive or half a turn (at time scale 4 and 15 Hz of rendering on a loaded
+# machine, 35 ms is enough for a turn) puts the emulated robot a cell or 45 degrees from where
+# the bridge drove it: 2 of 7 runs under load. At time scale 1 it takes 140 ms.
+TIME_SCALE = 1.0
 EPISODES = 3
 
 
@@ -48,11 +53,11 @@ def test_onboard_graph_runs_episodes_with_the_pose_kept_without_an_overhead_view
     for entry in config["nodes"]:
         if entry["name"] == "sim":
             # seed 3: the first layout puts a block in the start's column, so the robot must turn
-            entry["parameters"].update(obstacles=3, seed=3, camera_rate=15.0)
+            entry["parameters"].update(obstacles=3, seed=3, camera_rate=5.0)
         if entry["name"] == "firebird_bridge":
-            # A 45-degree turn of 0.28 s is 0.07 s at time scale 4, a whole number of the bridge's 10 ms:
-            # the turn it reports is then the 45 degrees the grid world turns. (With firebird.yaml's
-            # 0.293 s it plays 0.07 s of a 0.07325 s turn and reports 43 degrees: docs/bringup.md.)
+            # A 45-degree turn of 0.28 s, a whole number of the bridge's 10 ms: the turn it reports
+            # is then the 45 degrees the grid world turns. (With firebird.yaml's 0.293 s at time
+            # scale 4 it plays 0.07 s of a 0.07325 s turn and reports 43 degrees: docs/bringup.md.)
             entry["parameters"]["turn_time_per_45deg"] = 0.28
     path = tmp_path / "bringup.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
