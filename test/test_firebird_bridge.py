@@ -255,11 +255,13 @@ def test_missing_port_is_retried_and_a_dropped_port_reconnected(probe, domain_id
         action.publish(UInt8(data=N))
         bridge.wait_for_output(rf"refused action 0: not connected to {port}")
         # One line per attempt, and attempts reconnect_period (0.3 s) apart: not a flood. The lines'
-        # own time stamps say when each attempt was made.
+        # own time stamps say when each attempt was made. The timer keeps its schedule, so an attempt
+        # held up on a loaded machine is followed by one sooner: the rate is checked over the whole
+        # run, allowing one period for the first attempt's own lateness.
         attempts = rf"\[ERROR\] \[([\d.]+)\] \[firebird_bridge\]: cannot open serial port {re.escape(str(port))}"
         bridge.wait_for_output(rf"(?s)({attempts}.*){{4}}", timeout=20)
         stamps = [float(t) for t in re.findall(attempts, bridge.output())][1:]   # the first is at start-up
-        assert all(b - a >= 0.3 - 0.01 for a, b in zip(stamps, stamps[1:])), stamps
+        assert (len(stamps) - 1) * 0.3 <= stamps[-1] - stamps[0] + 0.3, stamps
         assert bridge.alive()
 
         first = Robot()
