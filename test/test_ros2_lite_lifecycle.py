@@ -9,6 +9,7 @@ import pytest
 
 from gridnav_firebird.emulator import RecordingFirmware
 from launch_harness import NodeProcess, executable, ros_env
+from test_ros2_lite import until_listed
 
 pytestmark = pytest.mark.ros
 pytest.importorskip("ros2_lite", reason="ros2_lite is not installed (a real ros2cli is, see docs/ros2_cli.md)")
@@ -39,7 +40,9 @@ def test_the_lifecycle_verbs_and_a_deactivate_from_the_command_line_stops_a_movi
         probe.subscribe(ifc.FIREBIRD_STATUS)
         probe.wait_for_subscriber(action, timeout=15)
         probe.wait_for("/firebird/status", lambda m: m.data == "idle", timeout=15)   # autostart: active
-        assert ok(ros2(domain_id, "lifecycle", "nodes")).split() == ["/firebird_bridge"]
+        # A snapshot after its discovery time, as ros2cli's: on a loaded machine the bridge's services
+        # can come later (a clean-clone run listed none), so it is asked again until a deadline.
+        assert until_listed(domain_id, ("lifecycle", "nodes"), {"/firebird_bridge"}) == ["/firebird_bridge"]
         assert ok(ros2(domain_id, "lifecycle", "get", "firebird_bridge")) == "active [3]\n"
 
         t0 = time.monotonic()
