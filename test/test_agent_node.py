@@ -239,6 +239,8 @@ def test_a_bridge_that_stops_taking_moves_pauses_the_agent_and_never_moves_the_r
     probe.wait_for_subscriber(robot.states)
     probe.wait_for_subscriber(status)
     status.publish(String(data=ifc.FIREBIRD_INACTIVE))             # configured, not active yet
+    # Heard before the first picture (two topics: a loaded clean-clone run had a picture first, acted on)
+    agent_report(probe, time.monotonic(), lambda s: s.value("bridge") == "inactive")
     t0 = time.monotonic()
     held = show_until_report(robot, probe, t0 + 2 * move_timeout, lambda s: s.value("bridge") == "inactive")
     assert held.value("actions") == "0" and held.value("paused") == "false"   # held, not paused
