@@ -134,8 +134,8 @@ class Referee:
             # the reset came before the agent saw that end (the sim's first episode, started before
             # the referee, always); taking it for this one's would reset this one before its end
             # was seen too, and every episode after.
-            # The "unseen" one can come even after this episode's outcome (a lost sample repaired
-            # by the DDS's heartbeat), so it is skipped while waiting too.
+            # Two topics arrive in no set order, so the "unseen" one can come even after this
+            # episode's outcome: it is skipped while waiting too.
             mine = seen_report(self.agent_episodes, agent_seen)
             after = len(self.agent_episodes)
             deadline = time.monotonic() + see_end
