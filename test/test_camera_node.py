@@ -44,13 +44,18 @@ def video(tmp_path_factory):
 
 def wait_status(probe, name, predicate=lambda s: True, timeout=20.0, since=None) -> diagnostics.Status:
     """The first status of node ``name`` on /diagnostics (arrived after ``since``) that satisfies ``predicate``."""
+    return wait_status_stamped(probe, name, predicate, timeout, since)[0]
+
+
+def wait_status_stamped(probe, name, predicate=lambda s: True, timeout=20.0, since=None):
+    """:func:`wait_status` and its report's own stamp (seconds): when the node made it, however late it came."""
     found = []
 
     def match(msg):
         found[:] = [s for s in read_diagnostics(msg) if s.name == name and predicate(s)]
         return bool(found)
-    probe.wait_for("/diagnostics", match, timeout=timeout, since=since)
-    return found[0]
+    msg = probe.wait_for("/diagnostics", match, timeout=timeout, since=since)
+    return found[0], msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain_id, video, tmp_path):
@@ -92,11 +97,15 @@ def test_a_video_file_is_published_and_perception_reads_its_layout(probe, domain
         # second, with 2 s of slack for the reports' delivery. (A 0.3 s window's fps may show a burst
         # once a loaded machine lets a late timer catch up: 42 once.)
         # (Both reports as they arrive from now on: the probe's history holds older ones.)
+        # Timed by the reports' own stamps, not their arrival, which can lag on a loaded machine (a
+        # clean-clone run counted 45 frames in 0.59 s of arrival time). A real burst still fails it.
         t0 = time.monotonic()
-        first = wait_status(probe, "camera", since=t0)
+        first, stamp0 = wait_status_stamped(probe, "camera", since=t0)
         n0 = int(first.value("frames"))
-        later = wait_status(probe, "camera", lambda s: int(s.value("frames")) >= n0 + 45, timeout=60, since=t0)
-        assert int(later.value("frames")) - n0 <= 15.0 * (time.monotonic() - t0 + 2.0)
+        later, stamp1 = wait_status_stamped(probe, "camera", lambda s: int(s.value("frames")) >= n0 + 45,
+                                            timeout=60, since=t0)
+        # One frame of slack each end: a frame can be published as its report is made.
+        assert int(later.value("frames")) - n0 <= 15.0 * (stamp1 - stamp0) + 2, (n0, later, stamp1 - stamp0)
     finally:
         perception.stop()   # SIGINT; asserts exit status 0
         camera.stop()
