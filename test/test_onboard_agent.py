@@ -5,6 +5,7 @@ reference) under turn, look, drive."""
 import json
 import re
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -151,17 +152,87 @@ def test_what_acts_on_the_overhead_state_refuses_an_on_board_policy(trained, dom
     check_serves(meta, SPEC, path, state="onboard")
     check_serves(load_policy(fast_path).metadata, SPEC, fast_path)
     # The agent node serves it on onboard/grid_state (the policy's metadata says so) unless the graph
-    # says it gives the overhead state; it does not learn on the on-board state.
+    # says it gives the overhead state; a learner of one layout is not set to learn on the other.
     for args in (["-p", f"policy:={path}", "-p", "state:=overhead"],
-                 ["-p", "mode:=train", "-p", "preset:=onboard", "-p", f"run_dir:={tmp_path / 'run'}"]):
+                 ["-p", "mode:=train", "-p", f"policy:={path}", "-p", "state:=overhead"],
+                 ["-p", "mode:=train", "-p", "preset:=onboard", "-p", "state:=overhead"],
+                 ["-p", "mode:=train", "-p", f"policy:={fast_path}", "-p", "state:=onboard"]):
         res = subprocess.run([executable("agent"), "--ros-args", *args], env=ros_env(domain_id),
                              capture_output=True, text=True, timeout=60, cwd=tmp_path)
-        assert res.returncode == 2 and re.search("reads the on-?board state", res.stderr), res.stderr
+        assert res.returncode == 2 and re.search("reads the (on-?board|overhead) state", res.stderr), (args, res.stderr)
         assert "Traceback" not in res.stderr, res.stderr
-    res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={path}", "-p", "mode:=train",
+    res = subprocess.run([executable("agent"), "--ros-args", "-p", f"policy:={path}", "-p", "mode:=follow",
                           "-p", "state:=onboard"], env=ros_env(domain_id), capture_output=True, text=True, timeout=60,
                          cwd=tmp_path)
-    assert res.returncode == 2 and "mode train on the on-board state is not built yet" in res.stderr, res.stderr
+    assert res.returncode == 2 and "mode follow on the on-board state is not built" in res.stderr, res.stderr
     from launch_harness import NodeProcess
     with NodeProcess("agent", domain_id=domain_id, params={"policy": str(path)}, cwd=tmp_path) as node:
         node.wait_for_output(r"infer mode with onboard_window .* waiting for /onboard/grid_state")
+
+
+def onboard_msg(state):
+    from std_msgs.msg import MultiArrayDimension, UInt8MultiArray
+    msg = UInt8MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label="rows", size=SPEC.rows, stride=SPEC.n_cells * 4),
+                      MultiArrayDimension(label="cols", size=SPEC.cols, stride=SPEC.cols * 4),
+                      MultiArrayDimension(label="bits", size=4, stride=4)]
+    msg.data = np.asarray(state, dtype=np.uint8).tobytes()
+    return msg
+
+
+@pytest.mark.slow
+def test_train_mode_learns_on_the_on_board_state_from_its_drives(trained, domain_id, probe, tmp_path):
+    """The agent learns online from onboard/grid_state: a turn is no transition, a drive one or two
+    (each state that chose its heading), recorded with 4 bits a cell; its checkpoint reads the
+    on-board state still."""
+    from std_msgs.msg import UInt32
+
+    from gridnav_core import interfaces as ifc, transitions
+    from launch_harness import NodeProcess
+
+    _, path, _ = trained
+    run_dir = tmp_path / "real"
+    states, done = probe.publisher(ifc.ONBOARD_GRID_STATE), probe.publisher(ifc.MOVE_DONE)
+    for topic in (ifc.ACTION, ifc.TRANSITION):
+        probe.subscribe(topic)
+    node = NodeProcess("agent", domain_id=domain_id, cwd=tmp_path, params={
+        "mode": "train", "policy": str(path), "run_dir": str(run_dir), "learning_starts": 1,
+        "updates_per_move": 1, "epsilon_start": 0.0, "epsilon_end": 0.0})
+
+    def answer(state, count):
+        """Show ``state`` (as the mapper republishes it) until the agent answers with a heading."""
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            states.publish(onboard_msg(state))
+            if len(probe.messages("/action")) >= count:
+                return probe.messages("/action")[count - 1].data
+            time.sleep(0.05)
+        raise TimeoutError(f"no action {count} on the on-board state within 30 s: {node.output()[-2000:]}")
+
+    try:
+        probe.wait_for_subscriber(states, timeout=60)
+        done.publish(UInt32(data=0))
+        # The scripted robot plays turn, look, drive: a heading it does not face (north at the
+        # start) turns it, and the look after a turn shows nothing new, so the greedy agent
+        # chooses the same heading again and drives; a drive shows the cell it reached.
+        here, seen, heading, drives = (5, 4), [(5, 4)], 0, 0
+        for count in range(1, 9):
+            action = answer(LAYOUT.encode(here, (), seen), count)
+            if action == heading:
+                dr, dc = (int(v) for v in SPEC.deltas[action])
+                here = (min(max(here[0] + dr, 1), SPEC.rows - 1), min(max(here[1] + dc, 0), SPEC.cols - 1))
+                seen.append(here)
+                drives += 1
+            heading = action
+            done.publish(UInt32(data=count))
+        answer(LAYOUT.encode(here, (), seen), 9)   # the last move's look taken, and acted on
+        assert drives >= 2, f"{drives} drives in 8 actions"
+        records = [transitions.decode(bytes(m.data)) for m in probe.messages("/agent/transition")]
+        assert drives <= len(records) <= 2 * drives, (drives, len(records))
+        assert all(r.bits == 4 and (r.rows, r.cols) == (SPEC.rows, SPEC.cols) for r in records)
+        assert all(r.outcome in ("move", "bump") and not r.terminal for r in records)
+    finally:
+        node.stop()
+    meta = load_policy(run_dir / "policy.pt").metadata           # saved as the node closed
+    assert meta["state"] == "onboard" and meta["online"]["transitions"] == len(records)
+    assert "Traceback" not in node.output()

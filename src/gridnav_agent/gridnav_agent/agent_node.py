@@ -35,7 +35,7 @@ from std_msgs.msg import String, UInt8
 from gridnav_core import composition, diagnostics, interfaces as ifc, transitions
 from gridnav_core import node as plumbing
 from gridnav_core.gridworld import GridSpec
-from gridnav_core.onboard import OnboardLayout
+from gridnav_core.onboard import OnboardLayout, start_heading
 
 from . import checkpoint, weights as wmsg
 from .fleet import Follower
@@ -43,9 +43,9 @@ from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
 from .bridge_hold import HOLDING, BridgeHold
 from .devices import device_problem
-from .online import (EpisodeTracker, OnboardEpisodeTracker, OnlineLearner, OnlineSettings, StepGate,
+from .online import (EpisodeTracker, OnboardEpisodeTracker, OnlineLearner, OnlineSettings, StepGate, Transition,
                      onboard_state_problem, state_problem)
-from .policy import check_serves, load_network, load_policy
+from .policy import check_serves, load_network, load_policy, state_read
 from .presets import NetworkSpec, load_preset
 
 DESCRIPTIONS = {
@@ -114,8 +114,8 @@ class AgentNode(Node):
         self.reads = "onboard" if onboard else "overhead"
         self.bits = OnboardLayout(self.spec).bits_per_cell if onboard else self.spec.bits_per_cell
         self.state_problem = onboard_state_problem if onboard else state_problem
-        self.tracker = (OnboardEpisodeTracker(self.spec) if onboard
-                        else EpisodeTracker(self.spec, charge_goal_move=charge))
+        self.tracker = (OnboardEpisodeTracker(self.spec, start_heading(self.spec), charge_goal_move=charge)
+                        if onboard else EpisodeTracker(self.spec, charge_goal_move=charge))
         state_topic = ifc.ONBOARD_GRID_STATE if onboard else ifc.GRID_STATE
         self._bad_states = plumbing.LogThrottle(5.0)   # one line per kind of bad state per 5 s
         self._bridge_status: str | None = None          # the latest firebird/status, stored by its callback
@@ -163,9 +163,9 @@ class AgentNode(Node):
                          f"mode must be infer, train or follow, got {p.mode!r}")
         plumbing.require(p.state in ("", "overhead", "onboard"), name,
                          f"state must be overhead, onboard or '' (the policy's), got {p.state!r}")
-        plumbing.require(p.state != "onboard" or p.mode == "infer", name,
-                         f"mode {p.mode} on the on-board state is not built yet: the on-board graph runs mode infer "
-                         "(train an onboard policy with `ros2 run gridnav_agent trainer -p preset:=onboard`)")
+        plumbing.require(p.state != "onboard" or p.mode != "follow", name,
+                         "mode follow on the on-board state is not built: a fleet learner learns overhead states "
+                         "(run mode infer or train)")
         for key in ("state_timeout", "move_timeout"):
             value = getattr(p, key)
             plumbing.require(math.isfinite(value) and value > 0, name,
@@ -185,19 +185,21 @@ class AgentNode(Node):
 
     def _setup_training(self, p) -> None:
         self.preset = load_preset(p.preset)
-        if self.preset.network.state != "overhead":
-            raise plumbing.ParameterError(f"preset {p.preset!r} reads the on-board state; this node learns on "
-                                          "/grid_state, the overhead one")
         if p.policy:
             net, payload = load_network(p.policy, p.device)   # every shape and value checked
             self.metadata = payload["metadata"]
-            check_serves(self.metadata, self.spec, p.policy)
+            self.reads = p.state or state_read(self.metadata)
+            check_serves(self.metadata, self.spec, p.policy, state=self.reads)
         else:
             net = build_network(self.preset.network, self.spec)
             self.metadata = {"network": self.preset.network.to_dict(),
                              "network_shape": describe(self.preset.network, self.spec),
                              "grid": {"rows": self.spec.rows, "cols": self.spec.cols, "bits": list(self.spec.bits),
                                       "n_features": self.spec.n_features, "n_actions": self.spec.n_actions}}
+            self.reads = p.state or self.preset.network.state
+            if self.reads != self.preset.network.state:
+                raise plumbing.ParameterError(f"preset {p.preset!r} reads the {self.preset.network.state} state, "
+                                              f"not the {self.reads} one given by -p state:={p.state}")
         learner = DQNLearner(net, LearnerSettings.from_preset(self.preset, p.lr), p.device)
         featurize = build_featurizer(NetworkSpec.from_mapping(self.metadata["network"]), self.spec)
         self.online = OnlineLearner(self.spec, learner, OnlineSettings(
@@ -345,10 +347,11 @@ class AgentNode(Node):
             return   # no weights yet: the learner's come on learner/weights
         obs = self._state.astype(np.float32)
         self._state = None  # each state is used once
-        transition, summary, may_act = self.tracker.observe(obs)
-        if transition is not None:
+        found, summary, may_act = self.tracker.observe(obs)
+        # (the overhead tracker finds at most one transition per state, the on-board one a list)
+        for transition in ([found] if isinstance(found, Transition) else found or ()):
             # Every real move is kept (recorded, or learned by a fleet learner), learning or not.
-            self.transition_pub.publish(transitions.to_message(transition.record(self.spec)))
+            self.transition_pub.publish(transitions.to_message(transition.record(self.spec, self.bits)))
             if self.online is not None and self.online.explore:
                 self.online.store(transition)
         if summary is not None:

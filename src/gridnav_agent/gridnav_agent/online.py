@@ -74,11 +74,12 @@ class Transition:
     env_reward: float = 0.0   # eq. 6 alone: what a recording keeps (gridnav_core.transitions)
     episode: int = 0
 
-    def record(self, spec: GridSpec) -> transitions.Transition:
-        """The one transition record of recordings and the fleet learner."""
+    def record(self, spec: GridSpec, bits: int | None = None) -> transitions.Transition:
+        """The one transition record of recordings and the fleet learner (``bits`` per cell: the
+        arena's, or 4 for an on-board state)."""
         return transitions.Transition(self.obs.astype(np.uint8), self.action, self.env_reward,
                                       self.next_obs.astype(np.uint8), self.terminal, self.outcome, self.episode,
-                                      spec.rows, spec.cols, spec.bits_per_cell)
+                                      spec.rows, spec.cols, bits or spec.bits_per_cell)
 
 
 def learning_reward(spec: GridSpec, t: transitions.Transition, charge_goal_move: bool) -> float:
@@ -254,23 +255,34 @@ def onboard_state_problem(spec: GridSpec, bits: np.ndarray) -> tuple[str, str] |
 
 
 class OnboardEpisodeTracker:
-    """Episodes read off the on-board states (``onboard/grid_state``), one step per action: a turn or a drive.
+    """Episodes and transitions read off the on-board states (``onboard/grid_state``), one step per
+    action: a turn or a drive.
 
     The mapper's state says where the robot believes it stands and what it has seen: the agent
     bit on the goal line is a success, on a known obstacle a collision, ``max_steps`` actions a
     timeout (turns count, as the on-board grid world and the sim count them). A new map (fewer
     cells seen than before, or the robot more than a cell away) is a new episode: after a
-    timeout the agent waits for it; during an episode it ends that one as ``unseen``. No
-    transitions: learning on the on-board state is the trainer's (gridnav_sim.onboard).
+    timeout the agent waits for it; during an episode it ends that one as ``unseen``.
+
+    Turn, look, drive, as the bridge plays it: an action the robot faces (the one it last
+    turned or drove to; ``start_heading`` at an episode's start) drives, any other only turns.
+    A turn is no transition. A drive is learned as the trainer learns it
+    (gridnav_sim.onboard, ``committed``): what committing to its heading brought, eq. 6 of the
+    drive, from each state that chose that heading on the way (the one before the turn there,
+    if the robot turned first, and the one it drove from).
     """
 
-    def __init__(self, spec: GridSpec):
+    def __init__(self, spec: GridSpec, start_heading: int, charge_goal_move: bool = False):
         self.spec, self.layout = spec, OnboardLayout(spec)
+        self.start_heading = int(start_heading)
+        self.charge_goal_move = charge_goal_move
         self.episode = 0
         self.steps = 0
         self.ret = 0.0
         self.in_episode = False
-        self._acted: tuple[Cell, int] | None = None   # (cell, seen count) the last action was chosen on
+        self.heading: int | None = self.start_heading   # what the robot faces (None: not known)
+        self._acted: tuple[np.ndarray, Cell, int, int] | None = None   # obs, cell, seen count, action
+        self._turned: tuple[np.ndarray, int] | None = None   # the state a turn was chosen on, and its heading
         self._ended: tuple[Cell, int] | None = None   # where the last episode ended without a terminal state
 
     def _read(self, obs):
@@ -281,38 +293,67 @@ class OnboardEpisodeTracker:
         cell, count = before
         return seen < count or max(abs(agent[0] - cell[0]), abs(agent[1] - cell[1])) > 1
 
-    def observe(self, obs: np.ndarray) -> tuple[None, EpisodeSummary | None, bool]:
+    def observe(self, obs: np.ndarray) -> tuple[list[Transition], EpisodeSummary | None, bool]:
+        """A fresh state after the last action: (transitions learned, finished episode, may act now)."""
         agent, obstacles, seen = self._read(obs)
         if agent is None:
-            return None, None, False
+            return [], None, False
         terminal = agent in obstacles or self.spec.is_goal(agent)
+        found: list[Transition] = []
         summary = None
         if self.in_episode and self._acted is not None:
-            if self._new_map(agent, seen, self._acted):
+            prev_obs, prev_agent, prev_seen, action = self._acted
+            if self._new_map(agent, seen, (prev_agent, prev_seen)):
                 summary = self._finish("unseen", None)
             else:
                 self.steps += 1
                 self._acted = None
-                if terminal or self.steps >= self.spec.max_steps:
+                timeout = not terminal and self.steps >= self.spec.max_steps
+                # Unknown after an abandoned action: a step that changed cells drove, as the bridge
+                # drives only the way it faces; one that did not is taken for a turn (a bump is lost).
+                drove = action == self.heading if self.heading is not None else agent != prev_agent
+                if drove:
+                    found = self._drove(prev_obs, prev_agent, action, agent, obstacles, obs, timeout)
+                else:
+                    self._turned = (prev_obs, action)
+                self.heading = action
+                if terminal or timeout:
                     outcome = "success" if self.spec.is_goal(agent) else "collision" if terminal else "timeout"
-                    return None, self._finish(outcome, None if terminal else (agent, seen)), False
+                    return found, self._finish(outcome, None if terminal else (agent, seen)), False
         if not self.in_episode:
             if terminal or (self._ended is not None and not self._new_map(agent, seen, self._ended)):
-                return None, summary, False
+                return found, summary, False
             self.in_episode, self.steps, self.ret, self._ended = True, 0, 0.0, None
-        return None, summary, True
+            self.heading, self._turned = self.start_heading, None
+        return found, summary, True
+
+    def _drove(self, prev_obs, prev_agent, action, agent, obstacles, obs, timeout) -> list[Transition]:
+        out = self.spec.outcome(prev_agent, action, agent, obstacles)
+        reward = out.reward - (out.cost if out.success and self.charge_goal_move else 0.0)
+        self.ret += out.reward
+        kind = ("success" if out.success else "collision" if out.collision
+                else "timeout" if timeout else "bump" if out.bumped else "move")
+        starts = [prev_obs]
+        if self._turned is not None and self._turned[1] == action:
+            starts.insert(0, self._turned[0])   # the commitment began before the turn there
+        self._turned = None
+        return [Transition(start, action, reward, obs.copy(), out.terminated, kind, out.reward, self.episode + 1)
+                for start in starts]
 
     def acted(self, obs: np.ndarray, action: int) -> None:
         agent, _, seen = self._read(obs)
-        self._acted = (agent, seen)
+        self._acted = (obs.copy(), agent, seen, int(action))
 
     def abandon_move(self) -> None:
-        self._acted = None
+        """The bridge never reported the last action: forget it (and the turn before it) rather than guess.
+
+        It may have turned part of the way, so what the robot faces is not known until it drives."""
+        self._acted = self._turned = self.heading = None
 
     def abort(self) -> EpisodeSummary | None:
         if not self.in_episode:
             return None
-        self._acted = None
+        self._acted = self._turned = None
         self.episode += 1
         self.in_episode = False
         self._ended = None
@@ -321,7 +362,7 @@ class OnboardEpisodeTracker:
     def _finish(self, outcome: str, ended: tuple[Cell, int] | None) -> EpisodeSummary:
         self.episode += 1
         self.in_episode = False
-        self._acted = None
+        self._acted = self._turned = None
         self._ended = ended
         return EpisodeSummary(self.episode, outcome, self.steps, self.ret)
 

@@ -142,16 +142,24 @@ def load_network(path: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn
     return net, payload
 
 
+def state_read(metadata: dict[str, Any]) -> str:
+    """The state layout a checkpoint's network reads (``overhead`` where its metadata does not say)."""
+    try:
+        return NetworkSpec.from_mapping(metadata.get("network") or {}).state
+    except ValueError:
+        return "overhead"
+
+
 def check_serves(metadata: dict[str, Any], spec: GridSpec, path: str | os.PathLike = "the policy",
                  state: str | None = "overhead") -> None:
     """CheckpointError unless the checkpoint's network can act on states of ``spec``'s arena, in the
     layout ``state`` (overhead, what /grid_state carries; onboard; None: either)."""
     grid = grid_of(metadata)
     try:
-        net_spec = NetworkSpec.from_mapping(metadata.get("network") or {})
-        any_arena, reads = net_spec.any_arena, net_spec.state
+        any_arena = NetworkSpec.from_mapping(metadata.get("network") or {}).any_arena
     except ValueError:
-        any_arena, reads = False, "overhead"
+        any_arena = False
+    reads = state_read(metadata)
     if state is not None and reads != state:
         raise checkpoint.CheckpointError(
             f"{path} reads the {reads} state (rows x cols x {4 if reads == 'onboard' else 3} bits: "

@@ -26,9 +26,11 @@ from typing import Iterable
 
 import numpy as np
 
+from . import config as _config
 from .gridworld import GOAL_ROW, Cell, GridSpec
 
 UNSEEN = "unseen"
+ONBOARD_FILE = "onboard.yaml"
 STATE_LAYOUTS = ("overhead", "onboard")   # what a policy reads (its checkpoint's metadata, ``state``)
 
 
@@ -79,3 +81,17 @@ class OnboardLayout:
         """(N, features) states mirrored left to right, as :meth:`GridSpec.mirror_states` does for 3 bits."""
         n, spec = states.shape[0], self.spec
         return states.reshape(n, spec.rows, spec.cols, self.bits_per_cell)[:, :, ::-1, :].reshape(n, -1)
+
+
+def start_heading(spec: GridSpec, cfg=None) -> int:
+    """The action index of ``config/onboard.yaml``'s ``turn_look_drive.start_heading``: what a robot
+    faces when an episode starts (the sim puts it so, the agent counts its turns from it)."""
+    cfg = _config.load(ONBOARD_FILE) if cfg is None else cfg
+    try:
+        name = cfg["turn_look_drive"]["start_heading"]
+    except (KeyError, TypeError):
+        raise _config.ConfigError(f"{ONBOARD_FILE} has no turn_look_drive.start_heading") from None
+    if name not in spec.headings:
+        raise _config.ConfigError(f"{ONBOARD_FILE} turn_look_drive.start_heading must be one of "
+                                  f"{', '.join(spec.headings)}, got {name!r}")
+    return spec.headings.index(name)

@@ -29,26 +29,12 @@ from typing import Callable
 
 import numpy as np
 
-from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
-from gridnav_core.onboard import OnboardLayout
+from gridnav_core.onboard import OnboardLayout, start_heading
 
 from .layouts import LayoutSampler
 from .planner import cost_to_goal
-from .visibility import ONBOARD_FILE, OnboardCamera, VisibilityTable
-
-
-def start_heading(spec: GridSpec, cfg=None) -> int:
-    """The action index of ``config/onboard.yaml``'s ``turn_look_drive.start_heading``."""
-    cfg = _config.load(ONBOARD_FILE) if cfg is None else cfg
-    try:
-        name = cfg["turn_look_drive"]["start_heading"]
-    except (KeyError, TypeError):
-        raise _config.ConfigError(f"{ONBOARD_FILE} has no turn_look_drive.start_heading") from None
-    if name not in spec.headings:
-        raise _config.ConfigError(f"{ONBOARD_FILE} turn_look_drive.start_heading must be one of "
-                                  f"{', '.join(spec.headings)}, got {name!r}")
-    return spec.headings.index(name)
+from .visibility import OnboardCamera, VisibilityTable
 
 
 @dataclass

@@ -43,10 +43,10 @@ import numpy as np
 
 from gridnav_core import config as _config
 from gridnav_core.gridworld import Cell, GridSpec
+from gridnav_core.onboard import ONBOARD_FILE
 
 from .physical.robot import arena_cell_size_m
 
-ONBOARD_FILE = "onboard.yaml"
 ARENA_FILE = "arena.yaml"
 _EPS = 1e-9
 
