@@ -63,6 +63,10 @@ perception:
   border_grey_min: 45
   border_grey_max: 110
   surround_warm_margin: 8
+  # The end line's tape (config/gridnav.yaml render.goal_line_rgb, 20 grey): a
+  # grey no brighter than this, darker than the border's. Labelled TAPE (50) in
+  # the observation, for the mapper's fix of the pose near the goal.
+  tape_grey_max: 40
   # A sample on a block's pixels is that block's when the block's foot (where its
   # image meets the floor below it, in the same image column) lies within this
   # many metres of the sample; farther, the block stands in front and hides it
@@ -87,6 +91,15 @@ mapper:
   search_deg: 8.0
   search_step_deg: 2.0
   min_gain: 20
+  # A sample labelled TAPE fits a pose that lays it this close (cells) to the end
+  # line (the goal row's lower edge): the tape's half width (its pixels' floor
+  # points lie within 0.034 of the line in the sim's frames), a sample's half
+  # square (0.05), and a margin.
+  tape_tolerance_cells: 0.1
+  # A tape sample off the line counts as this many contradictions: the tape is a
+  # line of known place but narrow (15 to 30 samples where it is in view), so
+  # one of its samples says more than one of the floor's.
+  tape_weight: 4
   # Samples this close to the arena's edge (cells) are not scored: the end
   # line's dark tape and the edge's blended pixels are neither board nor border.
   edge_margin_cells: 0.12

@@ -236,6 +236,15 @@ class Probe:
                 raise TimeoutError(f"nobody subscribed to {publisher.topic_name} within {timeout}s")
             time.sleep(0.02)
 
+    def wait_for_no_subscriber(self, publisher, timeout: float = 10.0) -> None:
+        """Until every subscription of ``publisher``'s topic is gone (the reader let it go)."""
+        deadline = time.monotonic() + timeout
+        while publisher.get_subscription_count() > 0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{publisher.get_subscription_count()} still subscribed to {publisher.topic_name} "
+                                   f"after {timeout}s")
+            time.sleep(0.02)
+
     def call(self, srv_type, name: str | None = None, request=None, timeout: float = 10.0, namespace: str = ""):
         """Call a service; ``srv_type`` may be a service of the gridnav contract (``ifc.RESET``)."""
         if isinstance(srv_type, ifc.Service):

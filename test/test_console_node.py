@@ -191,7 +191,9 @@ def test_camera_frames_reach_a_connected_page_scaled_as_jpeg(probe, domain_id):
         assert number >= 1 and stamp == 42.0 and picture.shape == (256, 320, 3)
         assert picture[128, 40, 2] > 200 and picture[128, 280, 2] < 50   # red on the left, as sent
         page.ws.close()
-        probe.wait_for_subscriber(camera, timeout=5)
+        # No page, no camera: the console lets the 1 MB frames go. (The check used to wait for a
+        # subscriber here, which passed only while discovery had not yet reported the console gone.)
+        probe.wait_for_no_subscriber(camera, timeout=30)
     finally:
         node.stop()
 

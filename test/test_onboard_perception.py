@@ -162,6 +162,33 @@ def test_the_camera_corrects_odometry_that_drifts(view, perception):
     assert corrected[:, 1].max() <= reckoned[:, 1].max()
 
 
+def test_the_end_line_s_tape_fixes_distance_and_heading_on_a_map_that_knows_nothing(view, perception):
+    """Near the goal, with nothing known yet and the border out of view, only the tape can say the
+    dead-reckoned pose is off: with its samples the mapper finds the pose, without them it cannot."""
+    from gridnav_perception.mapping import arena_points
+    from gridnav_perception.onboard import TAPE
+
+    fixed = []
+    for x, y, theta in ((4.5, 3.3, 0.0), (2.5, 2.5, 0.2), (6.5, 2.0, -0.3)):
+        labels = perception.observe(view.render(x, y, theta, []))
+        tape = labels == TAPE
+        assert tape.sum() >= 15                                  # the tape is in view, and only on its line
+        tx, ty = arena_points(x, y, theta, perception.points[tape], 0.25)
+        assert np.abs(ty - (SPEC.goal_row + 1)).max() <= 0.1 and tx.min() >= 0 and tx.max() <= SPEC.cols
+        for dy, ddeg in ((0.2, 4.0), (-0.2, -4.0)):
+            errors = []
+            for shown in (labels, np.where(tape, FREE, labels)):        # with the tape, and painted over
+                mapper = Mapper(SPEC, MapperSettings.from_config(), perception.grid)
+                mapper.start(Pose(x, y + dy, theta + math.radians(ddeg)))
+                mapper.look(shown)
+                errors.append(mapper.pose.error_to(Pose(x, y, theta)))
+            (with_cells, with_deg), (without_cells, without_deg) = errors
+            assert with_cells <= 0.1 + 1e-6 and with_deg <= 2.0 + 1e-6, errors
+            assert without_cells > with_cells, errors
+            fixed.append(without_deg - with_deg)
+    assert max(fixed) >= 2.0                                     # the heading too
+
+
 def test_the_on_board_state_is_what_the_mapper_knows(perception):
     mapper = Mapper(SPEC, MapperSettings.from_config(), perception.grid)
     mapper.start(Pose(4.5, 6.5, 0.0))

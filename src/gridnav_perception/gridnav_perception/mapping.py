@@ -11,9 +11,12 @@ from what the camera shows, then the look is **fused** into the map.
   robot's frame) are laid on the arena from poses around the dead-reckoned one (config
   ``mapper.search_*``), and each pose is scored by how many samples contradict what is known
   there: off the arena is the border (occupied), a cell the map holds as free is floor, a
-  known obstacle's footprint is a block. The pose with the fewest contradictions (the
+  known obstacle's footprint is a block, and a sample of the end line's tape (``TAPE``) lies
+  on that line (the goal row's lower edge, within ``tape_tolerance_cells``): the tape fixes
+  the distance to the goal and the heading, even on a map that knows nothing yet. The pose
+  with the fewest contradictions (the
   smallest change among equals) is taken when it has ``min_gain`` fewer than the
-  dead-reckoned one: the border, obstacles seen again and floor seen
+  dead-reckoned one: the border, the tape, obstacles seen again and floor seen
   again pull the pose back; with nothing known in view, the pose stays as reckoned.
 - **Map**: a cell is labelled by the sample nearest its centre (latest look wins); cells the
   robot stood on are free; the goal row holds no block (the arena's shape), so nothing seen there
@@ -36,7 +39,7 @@ from gridnav_core import config as _config
 from gridnav_core.gridworld import GridSpec, cell_size_m
 from gridnav_core.onboard import OnboardLayout
 
-from .onboard import FREE, OCCUPIED, UNSEEN, LocalGrid
+from .onboard import FREE, OCCUPIED, TAPE, UNSEEN, LocalGrid
 
 ONBOARD_FILE = "onboard.yaml"
 ARENA_FILE = "arena.yaml"
@@ -50,6 +53,8 @@ class MapperSettings:
     search_deg: float
     search_step_deg: float
     min_gain: int
+    tape_tolerance_cells: float
+    tape_weight: int
     edge_margin_cells: float
     settle_s: float
     diagnostics_period_s: float
@@ -73,7 +78,8 @@ class MapperSettings:
         missing = sorted(set(names) - set(raw))
         if unknown or missing:
             raise _config.ConfigError(f"{ONBOARD_FILE} mapper: unknown keys {unknown}, missing keys {missing}")
-        for name in ("search_cells", "search_deg", "min_gain", "settle_s", "edge_margin_cells"):
+        for name in ("search_cells", "search_deg", "min_gain", "settle_s", "edge_margin_cells", "tape_tolerance_cells",
+                     "tape_weight"):
             value = raw[name]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise _config.ConfigError(f"{ONBOARD_FILE} mapper.{name} must be a number >= 0, got {value!r}")
@@ -258,10 +264,16 @@ class Mapper:
         wx, wy = arena_points(p.x, p.y, thetas, samples, m)                  # (T, 1, K)
         wx = wx + self._offsets[None, :, 0:1]                                # (T, O, K)
         wy = wy + self._offsets[None, :, 1:2]
-        exp = self._expected(wx, wy)
+        tape = lab == TAPE
+        exp = self._expected(wx[:, :, ~tape], wy[:, :, ~tape])
         # Disagreements only: counting agreements would pull the pose towards whatever is known
         # (more samples on known cells), whether it fits or not.
-        wrong = ((exp != UNSEEN) & (exp != lab)).sum(axis=2)                 # (T, O)
+        wrong = ((exp != UNSEEN) & (exp != lab[~tape])).sum(axis=2)          # (T, O)
+        if tape.any():
+            tx, ty = wx[:, :, tape], wy[:, :, tape]
+            on_line = (np.abs(ty - (self.spec.goal_row + 1)) <= self.s.tape_tolerance_cells) & \
+                (tx >= 0) & (tx <= self.spec.cols)
+            wrong = wrong + self.s.tape_weight * (~on_line).sum(axis=2)
         t0 = int(np.flatnonzero(self._turns == 0)[0])
         o0 = int(np.flatnonzero((self._offsets == 0).all(axis=1))[0])
         base, best = wrong[t0, o0], wrong.min()
@@ -279,6 +291,7 @@ class Mapper:
         local = robot_frame(self.pose, self._centres[:, 0], self._centres[:, 1], self.s.cell_size_m)
         idx = self.grid.index(local)
         lab = np.where(idx >= 0, labels[np.maximum(idx, 0)], UNSEEN)
+        lab = np.where(lab == TAPE, FREE, lab)   # the tape lies on free floor
         # No block stands on the goal row (the arena's shape, as its border): something seen there is
         # a misplaced look (the border or the end line's tape under a pose that is off), not a block.
         goal = slice(self.spec.goal_row * self.spec.cols, (self.spec.goal_row + 1) * self.spec.cols)

@@ -11,8 +11,12 @@ robot's frame to its pixel, a pixel to the floor point it shows.
 (``base_link``: x ahead, y left, metres, from the robot's centre; config/onboard.yaml
 ``perception``), each labelled by the pixel it projects to:
 
-- ``FREE`` (0): the pixel shows the board (its grey, the grid lines, the goal row and its tape).
+- ``FREE`` (0): the pixel shows the board (its grey, the grid lines, the goal row).
   A floor pixel is seen floor: nothing stands between the lens and that point.
+- ``TAPE`` (50): free floor on which the end line's dark tape lies: a sample whose square
+  holds the floor point of a tape pixel (grey, no brighter than ``tape_grey_max``) within the
+  visible range. The tape is a line of known place (the goal row's lower edge), so where the
+  robot sees it the mapper can fix its distance to the goal and its heading.
 - ``OCCUPIED`` (100): the pixel shows a block whose *foot* (the lowest block pixel of the same
   run in the image column, which lies on the floor where the block stands) is within
   ``foot_tolerance_m`` of the sample: the sample lies on that block's footprint. Or the
@@ -40,8 +44,9 @@ from gridnav_core.gridworld import cell_size_m
 
 ONBOARD_FILE = "onboard.yaml"
 FREE, OCCUPIED, UNSEEN = 0, 100, -1
+TAPE = 50   # free floor with the end line's tape on it: the mapper's fix of the pose near the goal
 #: Pixel classes of :func:`classify`.
-BOARD, BLOCK, OFF_BOARD = 0, 1, 2
+BOARD, BLOCK, OFF_BOARD, DARK_TAPE = 0, 1, 2, 3
 
 
 class OnboardInputError(ValueError):
@@ -170,6 +175,7 @@ class Settings:
     border_grey_min: int
     border_grey_max: int
     surround_warm_margin: int
+    tape_grey_max: int
     foot_tolerance_m: float
     frame_timeout_s: float
     diagnostics_period_s: float
@@ -237,13 +243,14 @@ class LocalGrid:
 
 # ------------------------------------------------------------------ pixels and labels
 def classify(rgb: np.ndarray, s: Settings) -> np.ndarray:
-    """(H, W) pixel classes of an RGB frame: BOARD, BLOCK or OFF_BOARD."""
+    """(H, W) pixel classes of an RGB frame: BOARD, BLOCK, OFF_BOARD or DARK_TAPE."""
     img = rgb.astype(np.int16)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     out = np.full(rgb.shape[:2], BOARD, dtype=np.uint8)
     grey = np.maximum(np.abs(r - g), np.abs(g - b)) < s.surround_warm_margin
     level = (r + g + b) // 3
     out[grey & (level >= s.border_grey_min) & (level <= s.border_grey_max)] = OFF_BOARD
+    out[grey & (level <= s.tape_grey_max)] = DARK_TAPE
     out[(r - b) >= s.surround_warm_margin] = OFF_BOARD
     out[(g - np.maximum(r, b)) >= s.block_green_margin] = BLOCK
     return out
@@ -299,7 +306,7 @@ class OnboardPerception:
             raise OnboardInputError(f"a {rgb.shape[1]}x{rgb.shape[0]} frame, but camera_info says {w}x{h}", "size")
 
     def observe(self, rgb: np.ndarray) -> np.ndarray:
-        """(rows * cols,) int8 labels of the local grid's samples (FREE, OCCUPIED, UNSEEN) for an RGB frame."""
+        """(rows * cols,) int8 labels of the local grid's samples (FREE, TAPE, OCCUPIED, UNSEEN) for an RGB frame."""
         self.check_frame(rgb)
         classes = classify(rgb, self.settings)
         foot_rows = feet(classes)
@@ -307,7 +314,8 @@ class OnboardPerception:
         idx = np.flatnonzero(self.usable)
         u, v = self.pixels[idx, 0], self.pixels[idx, 1]
         cls = classes[v, u]
-        labels[idx[cls == BOARD]] = FREE
+        labels[idx[(cls == BOARD) | (cls == DARK_TAPE)]] = FREE
+        labels[self._tape_samples(classes)] = TAPE
         labels[idx[cls == OFF_BOARD]] = OCCUPIED
         on_block = idx[cls == BLOCK]
         if len(on_block):
@@ -316,3 +324,19 @@ class OnboardPerception:
             near = np.hypot(*(foot - self.points[on_block]).T) <= self.settings.foot_tolerance_m
             labels[on_block[near]] = OCCUPIED
         return labels
+
+    def _tape_samples(self, classes: np.ndarray) -> np.ndarray:
+        """The samples whose squares hold the floor point of a tape pixel within the visible range.
+
+        Every tape pixel counts, not only the one a sample's centre falls on: the tape is
+        narrower than a sample's square, so most centres miss it."""
+        vs, us = np.nonzero(classes == DARK_TAPE)
+        if not len(vs):
+            return np.zeros(0, dtype=np.int64)
+        floor = self.ground.floor(np.column_stack([us, vs]).astype(float))
+        ok = np.isfinite(floor).all(axis=1)
+        floor = floor[ok]
+        floor = floor[np.hypot(floor[:, 0], floor[:, 1]) <= self.settings.range_m]
+        hit = np.unique(self.grid.index(floor))
+        hit = hit[hit >= 0]
+        return hit[self.usable[hit]]
