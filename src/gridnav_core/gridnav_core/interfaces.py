@@ -162,7 +162,8 @@ ONBOARD_CAMERA_INFO = Topic("onboard/camera_info", "sensor_msgs/msg/CameraInfo",
                             "the forward camera's intrinsics (K, plumb_bob D) and frame size; latched")
 ONBOARD_OBSERVATION = Topic("onboard/observation", "nav_msgs/msg/OccupancyGrid", NEWEST, "onboard_perception",
                             "mapper", "one frame's local observation in the robot's frame 'base_link' (x ahead, "
-                            "y left, m): -1 unseen, 0 free floor, 100 a block or off the board; stamped as its frame")
+                            "y left, m): -1 unseen, 0 free floor, 50 free floor with the end line's tape on it, 100 a "
+                            "block or off the board; stamped as its frame")
 MAP = Topic("map", "nav_msgs/msg/OccupancyGrid", latched(), "mapper", "people, RViz, Foxglove",
             "what the robot knows so far: -1 unknown, 0 free, 100 obstacle; frame 'arena', 0.25 m cells, as "
             "viz/occupancy")
