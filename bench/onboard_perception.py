@@ -1,6 +1,6 @@
 """On-board perception against the visibility model, and the mapper's pose with drifting odometry.
 
-    .venv/bin/python bench/onboard_perception.py [--frames 300] [--episodes 20]
+    .venv/bin/python bench/onboard_perception.py [--frames 300] [--episodes 20] [--world grid|physical]
 
 1. Perception: ``--frames`` frames of the sim's forward camera (config/onboard.yaml), each a
    random layout (half of them 1-8 obstacles, half up to 24), cell and heading; every cell the
@@ -12,7 +12,12 @@
    error after each look (the last look of each episode left out: at the goal the arena's edge
    clamps the estimate), dead reckoning alone against dead reckoning corrected by the camera.
 
-Writes docs/bench/onboard_perception.md.
+``--world physical`` puts every frame through the physical camera model of config/arena.yaml
+(``camera.physical``: sensor noise, blur, the light's brightness and contrast drifting), as the
+sim's on-board camera renders it in that world: what a real camera's picture does to the
+pixel classes and the mapper.
+
+Writes docs/bench/onboard_perception.md (``--world physical``: onboard_perception_physical.md).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from gridnav_perception.mapping import Mapper, MapperSettings, Move, Pose
 from gridnav_perception.onboard import FREE, OCCUPIED, UNSEEN, Intrinsics, Mount, OnboardPerception, Settings
 from gridnav_sim.layouts import LayoutSampler
 from gridnav_sim.onboard_view import OnboardRenderer
+from gridnav_sim.physical.camera import CameraModel, CameraNoise
 from gridnav_sim.planner import plan
 from gridnav_sim.visibility import visible_cells
 
@@ -39,8 +45,21 @@ def local(cell, heading, target, m):
     return [[dx * math.sin(heading) - dy * math.cos(heading), -(dx * math.cos(heading) + dy * math.sin(heading))]]
 
 
+class Camera:
+    """The frames a camera in ``world`` delivers: the rendered ones, through its camera model."""
+
+    def __init__(self, view, world: str, seed: int, dt: float):
+        self.view, self.dt = view, dt
+        noise = CameraNoise.from_config(world)
+        self.model = None if noise.is_ideal else CameraModel(noise, seed=seed)
+
+    def render(self, x, y, heading, blocks):
+        frame = self.view.render(x, y, heading, blocks)
+        return frame if self.model is None else self.model.apply(frame, self.dt)
+
+
 def perception_figures(spec, view, per, frames):
-    m = view.camera.cell_size_m
+    m = view.view.camera.cell_size_m
     agents, masks = LayoutSampler(spec, "dynamic-dynamic", "random", episode_seed=21).sample(frames)
     dense_a, dense_m = LayoutSampler(spec, "dynamic-dynamic", 24, episode_seed=22).sample(frames)
     rng = np.random.default_rng(21)
@@ -55,7 +74,7 @@ def perception_figures(spec, view, per, frames):
         start = time.perf_counter()
         labels = per.observe(frame)
         times.append(time.perf_counter() - start)
-        seen = visible_cells(spec, view.camera, cell, action, blocks)
+        seen = visible_cells(spec, view.view.camera, cell, action, blocks)
         for r in range(spec.rows):
             for c in range(spec.cols):
                 if (r, c) == cell:
@@ -103,22 +122,30 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--world", choices=("grid", "physical"), default="grid")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     spec = GridSpec.from_config()
-    view = OnboardRenderer(spec)
-    info = view.camera_info()
+    renderer = OnboardRenderer(spec)
+    info = renderer.camera_info()
     per = OnboardPerception(Intrinsics.from_camera_info(info["image_width"], info["image_height"],
                                                         info["camera_matrix"]["data"],
                                                         info["distortion_coefficients"]["data"]),
                             Mount.from_config(), Settings.from_config())
-    revealed, agreed, obstacles, unseen_free, ms = perception_figures(spec, view, per, args.frames)
-    reckoned = mapper_errors(spec, view, per, args.episodes, correct=False)
-    corrected = mapper_errors(spec, view, per, args.episodes, correct=True)
-    lines = ["# On-board perception and the mapper", "",
+    # independent frames 1 s apart (the light drifts across them); a run's frames at 15 Hz
+    revealed, agreed, obstacles, unseen_free, ms = perception_figures(spec, Camera(renderer, args.world, 21, 1.0), per,
+                                                                      args.frames)
+    reckoned = mapper_errors(spec, Camera(renderer, args.world, 31, 1 / 15), per, args.episodes, correct=False)
+    corrected = mapper_errors(spec, Camera(renderer, args.world, 31, 1 / 15), per, args.episodes, correct=True)
+    physical = args.world == "physical"
+    world = " --world physical" if physical else ""
+    frames = ("640x480 frames of the forward camera through the physical camera model (config/arena.yaml "
+              "camera.physical: noise, blur, the light drifting)" if physical
+              else "rendered 640x480 frames of the forward camera")
+    lines = ["# On-board perception and the mapper" + (": the physical camera model" if physical else ""), "",
              f"Command: `.venv/bin/python bench/onboard_perception.py --frames {args.frames} --episodes "
-             f"{args.episodes}`  ", fragment.machine("one thread"), "",
-             f"Perception on {args.frames} rendered 640x480 frames of the forward camera (half 1-8 obstacles, half 24), "
+             f"{args.episodes}{world}`  ", fragment.machine("one thread"), "",
+             f"Perception on {args.frames} {frames} (half 1-8 obstacles, half 24), "
              "against the visibility model:", "",
              "| revealed cells | of them obstacles | labelled as the model says | unseen cells called free | "
              "observation: median | p95 |", "|---|---|---|---|---|---|",
@@ -130,7 +157,7 @@ def main() -> int:
     for name, e in (("dead reckoning", reckoned), ("dead reckoning + the camera's correction", corrected)):
         lines.append(f"| {name} | {len(e)} | {e[:, 0].mean():.3f} | {e[:, 0].max():.3f} | {e[:, 1].mean():.2f} | "
                      f"{e[:, 1].max():.2f} |")
-    fragment.write("onboard_perception.md", lines)
+    fragment.write("onboard_perception_physical.md" if physical else "onboard_perception.md", lines)
     return 0
 
 

@@ -45,7 +45,14 @@ def label_of(perception, cell, heading, target) -> int:
     return int(perception.grid.index(np.array([[ahead, left]]))[0])
 
 
-def test_it_agrees_with_the_visibility_model_on_rendered_frames(view, perception):
+@pytest.mark.parametrize("world", ["grid", "physical"])
+def test_it_agrees_with_the_visibility_model_on_rendered_frames(view, perception, world):
+    """On the sim's frames, and on the same frames through the physical camera model (per-channel
+    sensor noise, blur, the light drifting: without the median before the pixel classes, 87% of
+    the revealed cells agreed, the board's noise read as the room's warm floor)."""
+    from gridnav_sim.physical.camera import CameraModel, CameraNoise
+
+    model = CameraModel(CameraNoise.from_config(world), seed=7)
     agents, masks = LayoutSampler(SPEC, "dynamic-dynamic", "random", episode_seed=7).sample(90)
     rng = np.random.default_rng(7)
     revealed = agreed = obstacles_revealed = unseen_called_free = 0
@@ -57,7 +64,7 @@ def test_it_agrees_with_the_visibility_model_on_rendered_frames(view, perception
                            if SPEC.cell(k) != cell and SPEC.cell(k)[0] != SPEC.goal_row] if i % 2 else blocks
         action = int(rng.integers(SPEC.n_actions))
         heading = SPEC.heading_radians(action)
-        labels = perception.observe(view.render(cell[1] + 0.5, cell[0] + 0.5, heading, blocks))
+        labels = perception.observe(model.apply(view.render(cell[1] + 0.5, cell[0] + 0.5, heading, blocks), 1.0))
         seen = visible_cells(SPEC, view.camera, cell, action, blocks)
         for r in range(SPEC.rows):
             for c in range(SPEC.cols):

@@ -242,13 +242,18 @@ class LocalGrid:
 
 
 # ------------------------------------------------------------------ pixels and labels
-def classify(rgb: np.ndarray, s: Settings) -> np.ndarray:
-    """(H, W) pixel classes of an RGB frame: BOARD, BLOCK, OFF_BOARD or DARK_TAPE."""
+def classify(rgb: np.ndarray, s: Settings, hue: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) pixel classes of an RGB frame: BOARD, BLOCK, OFF_BOARD or DARK_TAPE.
+
+    ``hue``: the frame the colour tests (grey, warm, green) read, if not ``rgb`` itself: a
+    smoother copy, since they compare channels whose noise adds up (:meth:`OnboardPerception.observe`)."""
     img = rgb.astype(np.int16)
+    level = (img[..., 0] + img[..., 1] + img[..., 2]) // 3
+    if hue is not None:
+        img = hue.astype(np.int16)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     out = np.full(rgb.shape[:2], BOARD, dtype=np.uint8)
     grey = np.maximum(np.abs(r - g), np.abs(g - b)) < s.surround_warm_margin
-    level = (r + g + b) // 3
     out[grey & (level >= s.border_grey_min) & (level <= s.border_grey_max)] = OFF_BOARD
     out[grey & (level <= s.tape_grey_max)] = DARK_TAPE
     out[(r - b) >= s.surround_warm_margin] = OFF_BOARD
@@ -308,7 +313,12 @@ class OnboardPerception:
     def observe(self, rgb: np.ndarray) -> np.ndarray:
         """(rows * cols,) int8 labels of the local grid's samples (FREE, TAPE, OCCUPIED, UNSEEN) for an RGB frame."""
         self.check_frame(rgb)
-        classes = classify(rgb, self.settings)
+        # A real sensor's noise is per pixel and channel: on the board's grey it makes red stand
+        # out over blue often enough to read as the room's warm floor. The colour tests read a
+        # 5x5 mean (the difference of two channels' noise is cut fivefold); the brightness
+        # tests a 3x3 median, which keeps the tape's line (2 pixels and more) where it is.
+        rgb = np.ascontiguousarray(rgb)
+        classes = classify(cv2.medianBlur(rgb, 3), self.settings, hue=cv2.blur(rgb, (5, 5)))
         foot_rows = feet(classes)
         labels = np.full(len(self.points), UNSEEN, dtype=np.int8)
         idx = np.flatnonzero(self.usable)

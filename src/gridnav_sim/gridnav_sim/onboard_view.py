@@ -8,7 +8,10 @@ person who puts a real robot down would tell it), and holds the mapper's estimat
 (``robot_pose``) against the truth: the position and heading error of each rest of the robot
 (:class:`RestingPoseError`), on the sim's /diagnostics and in each episode's record
 (``pose_error_cells``, the last one; ``pose_error_max_cells`` and ``heading_error_max_deg``
-over the episode).
+over the episode). In world physical the frame is rendered from the robot's true continuous
+pose and goes through the world's camera model (sensor noise, blur, the light drifting:
+config/arena.yaml ``camera.physical``), so the drift, slip and turn errors of the physical
+robot and a real camera's picture both reach on-board perception and the mapper.
 
 A frame costs about 80 ms (docs/results/onboard.md): it is rendered on a thread of its own, one
 at a time, so the sim's timers (the serial line's reads, which time the robot's moves) are not
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import cv2
 import numpy as np
@@ -30,6 +34,7 @@ from gridnav_core.gridworld import GridSpec
 
 from .render import RenderStyle
 from .scene import Lens, OverheadView, PinholeCamera, SceneRenderer, SceneStyle
+from .physical.camera import CameraModel
 from .visibility import OnboardCamera
 
 FRAME_ID = "onboard_camera"
@@ -128,9 +133,17 @@ class RestingPoseError:
 
 
 class OnboardView:
-    def __init__(self, node, spec: GridSpec):
+    """The sim node's on-board camera: frames on a thread of their own, the initial poses, the pose error.
+
+    ``camera`` is the sim world's camera model (config/arena.yaml ``camera``): in world physical
+    each frame goes through it (sensor noise, blur, the light drifting), as a real camera's would;
+    the grid world's is ideal and leaves the frame as rendered."""
+
+    def __init__(self, node, spec: GridSpec, camera: CameraModel | None = None):
         self.node, self.spec = node, spec
         self.view = OnboardRenderer(spec)
+        self.camera = None if camera is None or camera.noise.is_ideal else camera
+        self._last_frame_at: float | None = None   # monotonic, of the frame before (the light's drift)
         info = self.view.camera_info()
         pub_info = node.create_publisher(CameraInfo, ifc.ONBOARD_CAMERA_INFO.name, ifc.ONBOARD_CAMERA_INFO.pub_qos())
         pub_info.publish(camera_info_message(info))
@@ -153,6 +166,11 @@ class OnboardView:
     def _render(self, x, y, heading, obstacles, stamp, pub) -> None:
         try:
             rgb = self.view.render(x, y, heading, obstacles)
+            if self.camera is not None:   # (only this thread, one frame at a time, touches it)
+                now = time.monotonic()
+                dt = 0.0 if self._last_frame_at is None else now - self._last_frame_at
+                self._last_frame_at = now
+                rgb = self.camera.apply(rgb, dt * self.node.scale)
             msg = Image()
             msg.header.stamp = stamp.to_msg()
             msg.header.frame_id = FRAME_ID

@@ -183,7 +183,7 @@ class SimNode(Node):
         self.orphan_grace_s = 1.0 if p.mode == "serial" else 0.0
 
         # The on-board camera (camera: onboard): the robot's view, the initial poses, the pose error.
-        self.onboard = OnboardView(self, self.spec) if p.camera == "onboard" else None
+        self.onboard = OnboardView(self, self.spec, self.camera) if p.camera == "onboard" else None
         image_topic = ifc.ONBOARD_IMAGE if self.onboard is not None else ifc.CAMERA_IMAGE
         self.pub_image = self.create_publisher(Image, image_topic.name, image_topic.pub_qos())
         # A perception node of this process (a container) takes the frame as an array, not a message.
