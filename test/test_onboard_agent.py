@@ -196,8 +196,8 @@ def test_train_mode_learns_on_the_on_board_state_from_its_drives(trained, domain
     for topic in (ifc.ACTION, ifc.TRANSITION):
         probe.subscribe(topic)
     node = NodeProcess("agent", domain_id=domain_id, cwd=tmp_path, params={
-        "mode": "train", "policy": str(path), "run_dir": str(run_dir), "learning_starts": 1,
-        "updates_per_move": 1, "epsilon_start": 0.0, "epsilon_end": 0.0})
+        "mode": "train", "policy": str(path), "run_dir": str(run_dir), "learning_starts": 1000,
+        "epsilon_start": 0.0, "epsilon_end": 0.0})   # transitions stored, no update yet: the choices stay greedy
 
     def answer(state, count):
         """Show ``state`` (as the mapper republishes it) until the agent answers with a heading."""
@@ -213,8 +213,9 @@ def test_train_mode_learns_on_the_on_board_state_from_its_drives(trained, domain
         probe.wait_for_subscriber(states, timeout=60)
         done.publish(UInt32(data=0))
         # The scripted robot plays turn, look, drive: a heading it does not face (north at the
-        # start) turns it, and the look after a turn shows nothing new, so the greedy agent
-        # chooses the same heading again and drives; a drive shows the cell it reached.
+        # start) turns it, and the look after a turn shows nothing new, so the greedy agent (its
+        # weights unchanged) chooses the same heading again and drives; a drive shows the cell
+        # it reached.
         here, seen, heading, drives = (5, 4), [(5, 4)], 0, 0
         for count in range(1, 9):
             action = answer(LAYOUT.encode(here, (), seen), count)
@@ -226,7 +227,7 @@ def test_train_mode_learns_on_the_on_board_state_from_its_drives(trained, domain
             heading = action
             done.publish(UInt32(data=count))
         answer(LAYOUT.encode(here, (), seen), 9)   # the last move's look taken, and acted on
-        assert drives >= 2, f"{drives} drives in 8 actions"
+        assert drives >= 4, f"{drives} drives in 8 actions"   # every turn is followed by its drive
         records = [transitions.decode(bytes(m.data)) for m in probe.messages("/agent/transition")]
         assert drives <= len(records) <= 2 * drives, (drives, len(records))
         assert all(r.bits == 4 and (r.rows, r.cols) == (SPEC.rows, SPEC.cols) for r in records)

@@ -106,14 +106,14 @@ def test_a_new_map_mid_episode_is_unseen_and_an_abort_is_reported():
 
 def test_the_tracker_learns_what_the_on_board_world_would_have_it_learn():
     """Played through OnboardWorld, every drive's transition is what ``committed`` says it brings."""
-    world = OnboardWorld(SPEC, 1, obstacles=4, layout_seed=7, autoreset=False)
+    world = OnboardWorld(SPEC, 1, obstacles=4, layout_seed=7, episode_seed=7, autoreset=False)
     t = OnboardEpisodeTracker(SPEC, start_heading=int(world.heading[0]))
     rng = np.random.default_rng(0)
     obs = world.reset()[0].copy()
     drives = 0
     for _ in range(40):
         assert t.observe(obs)[2] is True
-        action = int(rng.choice([N, NE, E, W, NW]) if rng.random() < 0.5 else world.heading[0])
+        action = int(rng.choice([N, NE, E, W, NW]) if rng.random() < 0.4 else world.heading[0])
         expected, reward, terminated = world.committed([action])
         t.acted(obs, action)
         res = world.step(np.array([action]))
