@@ -47,3 +47,9 @@
     # --- node --------------------------------------------------------------
     # Seconds between two log lines about the same kind of bad message.
     log_throttle_s: 2.0
+    # --- the on-board graph -----------------------------------------------
+    # true: show the on-board graph (bringup --onboard sets it): what the robot
+    # knows (onboard/grid_state, its unseen cells darker), the mapper's map as
+    # viz/occupancy (unknown cells included), the sim's true pose (sim/pose)
+    # beside the estimate, and onboard/image_raw as the camera.
+    onboard: false

@@ -120,6 +120,14 @@ def test_onboard_plans_its_graph_and_says_how_to_train_its_policy(tmp_path):
     assert by_name["firebird_bridge"]["parameters"]["turn_look_drive"] is True
     assert by_name["agent"]["parameters"]["state"] == "onboard"
     assert by_name["agent"]["record_first"] == ["action", "move_done", "onboard/grid_state", "onboard/image_raw"]
+    # With --foxglove (and --record, --namespace, as the overhead graph has them) the live view shows
+    # the on-board graph.
+    args = parse_args(["--onboard", "--policy", str(tmp_path / "p.pt"), "--foxglove", "--record",
+                       str(tmp_path / "rec"), "--namespace", "r1"])
+    nodes, _ = plan_graph(args, load_file(args)[1], load_file(args)[0], tmp_path)
+    by_name = {n["name"]: n for n in nodes}
+    assert list(by_name) == ["recorder", "sim", "onboard_perception", "mapper", "agent", "firebird_bridge", "viz"]
+    assert by_name["viz"]["parameters"]["onboard"] is True
     args = parse_args(["--onboard"])
     with pytest.raises(BringupError, match=r"(?s)no trained policy.*train an onboard policy first.*preset:=onboard"):
         plan_graph(args, load_file(args)[1], load_file(args)[0], tmp_path)

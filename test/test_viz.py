@@ -316,3 +316,34 @@ def test_the_core_needs_no_ros_and_the_node_no_simulator_agent_or_torch():
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
         assert out.stdout.strip() == "[]", f"importing {module} loaded {out.stdout.strip()}"
+
+
+def test_the_on_board_model_grows_its_obstacles_on_one_path_shows_the_map_and_the_true_pose():
+    from gridnav_core.onboard import OnboardLayout
+    layout = OnboardLayout(SPEC)
+
+    def onboard(agent, obstacles=(), seen=()):
+        return layout.encode(agent, obstacles, [agent, *obstacles, *seen], dtype=np.uint8)
+
+    m = VizModel(SPEC, FRAME)
+    m.on_onboard_state(onboard((6, 2), [(5, 2)]), 0.0)
+    m.on_onboard_state(onboard((5, 1), [(5, 2), (4, 1)], [(6, 2)]), 1.0)   # more seen: the same episode
+    assert [p.cell for p in m.path.points] == [(6, 2), (5, 1)] and m.obstacles == ((4, 1), (5, 2))
+    picture = m.picture(4)
+    assert tuple(picture[4 * 7 + 2, 4 * 9 + 2]) == scene.UNSEEN_RGB      # a cell not seen yet is darker
+    assert tuple(picture[4 * 6 + 2, 4 * 2 + 2]) == scene.FREE_RGB        # the start, stood on
+    m.on_onboard_state(onboard((6, 7)), 2.0)                            # a new map: a new path
+    assert [p.cell for p in m.path.points] == [(6, 7)]
+    known = [-1] * (SPEC.rows * SPEC.cols)
+    known[3] = 100
+    m.on_map(SPEC.cols, SPEC.rows, known)
+    assert m.occupancy() == known and scene.OCCUPANCY in m.take_changes()
+    with pytest.raises(scene.InputError, match="a map of 4x4 cells"):
+        m.on_map(4, 4, [0] * 16)
+    m.on_pose(7.4, 6.6, 0.1, 3.0)
+    m.on_true_pose(7.5, 6.5, 0.0)
+    truth = [s for s in m.shapes() if s.ns == "truth"]
+    assert [s.kind for s in truth] == ["cylinder", "arrow"]
+    assert (truth[0].x, truth[0].y) == pytest.approx(FRAME.point(7.5, 6.5))
+    assert channels.channel_specs(onboard=True)["true_pose"].topic == "/sim/pose"
+    assert "true_pose" not in channels.channel_specs()

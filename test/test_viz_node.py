@@ -19,6 +19,7 @@ import pytest
 from geometry_msgs.msg import Pose2D
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, MultiArrayLayout, String, UInt8, UInt8MultiArray
+from visualization_msgs.msg import Marker
 from websockets.sync.client import connect
 
 from gridnav_core import image as image_codec, interfaces as ifc
@@ -361,6 +362,94 @@ def test_a_foxglove_client_gets_every_channel_and_a_late_one_the_last_values(pro
             c.close()
     for problem in ("Traceback", "Callback failed"):   # e.g. a server callback the node lacks
         assert problem not in node.output(), node.output()[-3000:]
+
+
+# ------------------------------------------------------------------ the on-board graph
+def onboard_msg(agent, obstacles=(), seen=()):
+    from gridnav_core.onboard import OnboardLayout
+    layout = OnboardLayout(SPEC)
+    return ifc.state_message(layout.encode(agent, obstacles, [agent, *obstacles, *seen], dtype=np.uint8),
+                             SPEC.rows, SPEC.cols, layout.bits_per_cell)
+
+
+def map_msg(data):
+    from nav_msgs.msg import OccupancyGrid
+    grid = OccupancyGrid()
+    grid.header.frame_id = "arena"
+    grid.info.width, grid.info.height, grid.info.resolution = SPEC.cols, SPEC.rows, FRAME.cell
+    grid.data = [int(v) for v in data]
+    return grid
+
+
+def test_the_on_board_view_shows_the_map_the_robot_s_knowledge_and_the_true_pose_beside_the_estimate(
+        probe, domain_id):
+    """onboard:=true (bringup --onboard --foxglove): viz/occupancy is the mapper's map with its unknown
+    cells, the known obstacles grow without starting a new path, the sim's true pose is a marker
+    beside the estimate and a Foxglove channel, and the camera channel is the robot's own."""
+    node = NodeProcess("viz", domain_id=domain_id, params={"foxglove_port": -1, "rate_hz": 20.0, "onboard": True,
+                                                           "foxglove_image_hz": 20.0})
+    client = None
+    try:
+        port = int(node.wait_for_output(r"Foxglove at ws://127\.0\.0\.1:(\d+) \(11 channels\)").group(1))
+        for t in (ifc.OCCUPANCY, ifc.PATH, ifc.MARKERS):
+            probe.subscribe(t)
+        pub = {k: probe.publisher(t) for k, t in (("state", ifc.ONBOARD_GRID_STATE), ("map", ifc.MAP),
+                                                   ("pose", ifc.ROBOT_POSE), ("truth", ifc.SIM_POSE),
+                                                   ("camera", ifc.ONBOARD_IMAGE))}
+        for k in ("state", "map", "truth"):
+            probe.wait_for_subscriber(pub[k], timeout=20)
+        known = [-1] * (SPEC.rows * SPEC.cols)
+        known[(SPEC.rows - 1 - 6) * SPEC.cols + 2] = 0        # the start cell, free
+        known[(SPEC.rows - 1 - 5) * SPEC.cols + 2] = 100      # a block seen ahead
+        sent = time.monotonic()
+        pub["map"].publish(map_msg(known))
+        probe.wait_for("/viz/occupancy", lambda m: list(m.data) == known, timeout=10, since=sent)
+        pub["state"].publish(onboard_msg((6, 2), [(5, 2)], [(5, 1)]))
+        probe.wait_for("/viz/path", lambda m: path_cells(m) == [(6, 2)], timeout=10, since=sent)
+        pub["state"].publish(onboard_msg((6, 2), [(5, 2), (4, 1)], [(5, 1)]))     # one more block seen
+        markers = probe.wait_for("/viz/markers", lambda m: len(by_ns(m).get("obstacles", [])) == 2, timeout=10,
+                                 since=sent)
+        assert "truth" not in by_ns(markers)
+        pub["state"].publish(onboard_msg((5, 1), [(5, 2), (4, 1)], [(6, 2)]))      # drove north-west
+        probe.wait_for("/viz/path", lambda m: path_cells(m) == [(6, 2), (5, 1)], timeout=10, since=sent)
+
+        def truth_at(m, x=1.6, y=5.4):
+            found = by_ns(m).get("truth", [])
+            return any(abs(t.pose.position.x - FRAME.point(x, y)[0]) < 1e-6 and
+                       abs(t.pose.position.y - FRAME.point(x, y)[1]) < 1e-6 for t in found)
+
+        deadline = time.monotonic() + 10
+        while True:   # the sim's pose is best effort: sent until it shows
+            pub["truth"].publish(Pose2D(x=1.6, y=5.4, theta=-0.7))
+            try:
+                markers = probe.wait_for("/viz/markers", truth_at, timeout=0.5, since=sent)
+                break
+            except TimeoutError:
+                assert time.monotonic() < deadline, "no true pose marker"
+        assert {m.type for m in by_ns(markers)["truth"]} == {Marker.CYLINDER, Marker.ARROW}
+
+        specs = channel_specs(onboard=True)
+        assert specs["camera"].topic == "/onboard/image_raw" and specs["true_pose"].topic == "/sim/pose"
+        assert specs["grid_image"].topic == "/onboard/grid_state/image"
+        client = FoxgloveClient(port)
+        wanted = [specs[k].topic for k in ("true_pose", "grid_image", "camera")]
+        client.wait_for_channels(wanted)
+        client.subscribe(wanted)
+        frame = image_codec.fill(Image(), np.full((48, 64, 3), 90, np.uint8), "bgr8")
+
+        def publish():
+            pub["truth"].publish(Pose2D(x=1.6, y=5.4, theta=-0.7))
+            pub["state"].publish(onboard_msg((5, 1), [(5, 2), (4, 1)], [(6, 2)]))
+            pub["camera"].publish(frame)
+
+        client.pump(lambda: set(wanted) <= set(client.received), publish)
+        assert b"arena" in client.received[specs["true_pose"].topic][-1]
+        assert b"bgr8" in client.received[specs["camera"].topic][-1]
+    finally:
+        node.stop()
+        if client is not None:
+            client.close()
+    assert "Traceback" not in node.output()
 
 
 # ------------------------------------------------------------------ refusals

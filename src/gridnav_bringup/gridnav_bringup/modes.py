@@ -210,10 +210,13 @@ ONBOARD_TOPICS = {"grid_state": "onboard/grid_state", "camera/image_raw": "onboa
 
 
 def onboard_topics(chosen: list[dict], path) -> list[dict]:
-    """``chosen`` with the agent's ``record_first`` topics those of the on-board graph (--record --onboard)."""
+    """``chosen`` with the agent's ``record_first`` topics those of the on-board graph (--record --onboard),
+    and the live view, where one runs (--foxglove), showing the on-board graph."""
     for e in chosen:
         if "record_first" in e:
             e["record_first"] = [ONBOARD_TOPICS.get(str(t), t) for t in e["record_first"]]
+        if e["name"] == VIZ:
+            e["parameters"]["onboard"] = True
     return chosen
 
 

@@ -38,18 +38,31 @@ class ChannelSpec:
     json_schema: dict | None = None
 
 
-def channel_specs(namespace: str = "", camera: bool = True, jpeg: bool = False) -> dict[str, ChannelSpec]:
-    """The channels, by key; ``camera`` False leaves the camera out, ``jpeg`` sends it compressed."""
+def camera_topic(onboard: bool = False) -> ifc.Topic:
+    """The camera a view shows: the overhead one, or the robot's own (the on-board graph)."""
+    return ifc.ONBOARD_IMAGE if onboard else ifc.CAMERA_IMAGE
+
+
+def channel_specs(namespace: str = "", camera: bool = True, jpeg: bool = False,
+                  onboard: bool = False) -> dict[str, ChannelSpec]:
+    """The channels, by key; ``camera`` False leaves the camera out, ``jpeg`` sends it compressed;
+    ``onboard``: the on-board graph's (its camera, the robot's knowledge as the grid picture, the
+    sim's true pose beside the estimate)."""
     def topic(t: ifc.Topic, suffix: str = "") -> str:
         return t.absolute(namespace) + suffix
 
     specs = [
-        ChannelSpec("camera", topic(ifc.CAMERA_IMAGE), "foxglove.CompressedImage" if jpeg else "foxglove.RawImage",
-                    "the overhead camera, at most foxglove_image_hz frames a second"),
-        ChannelSpec("grid_image", topic(ifc.GRID_STATE, "/image"), "foxglove.RawImage",
-                    "the grid state as a picture: goal row yellow, obstacles green, the agent dark, "
-                    "its next heading red"),
-        ChannelSpec("pose", topic(ifc.ROBOT_POSE), "foxglove.PoseInFrame", "the robot's pose in frame 'arena' (m)"),
+        ChannelSpec("camera", topic(camera_topic(onboard)), "foxglove.CompressedImage" if jpeg else "foxglove.RawImage",
+                    ("the robot's own forward camera" if onboard else "the overhead camera")
+                    + ", at most foxglove_image_hz frames a second"),
+        ChannelSpec("grid_image", topic(ifc.ONBOARD_GRID_STATE if onboard else ifc.GRID_STATE, "/image"),
+                    "foxglove.RawImage",
+                    ("what the robot knows as a picture: goal row yellow, obstacles seen green, cells not seen "
+                     "yet dark grey, the agent dark, its next heading red" if onboard else
+                     "the grid state as a picture: goal row yellow, obstacles green, the agent dark, "
+                     "its next heading red")),
+        ChannelSpec("pose", topic(ifc.ROBOT_POSE), "foxglove.PoseInFrame",
+                    "the robot's pose in frame 'arena' (m)" + (": the mapper's estimate" if onboard else "")),
         ChannelSpec("action", topic(ifc.ACTION), "json", "the heading the agent chose", ACTION_SCHEMA),
         ChannelSpec("q_values", topic(ifc.Q_VALUES), "json", "the Q-values of the 8 headings", Q_SCHEMA),
         ChannelSpec("path", topic(ifc.PATH), "foxglove.PosesInFrame", "the episode's path so far"),
@@ -60,4 +73,7 @@ def channel_specs(namespace: str = "", camera: bool = True, jpeg: bool = False) 
         ChannelSpec("sim_episode", topic(ifc.SIM_EPISODE), "json", "each episode the sim ended", EPISODE_SCHEMA),
         ChannelSpec("status", topic(ifc.FIREBIRD_STATUS), "json", "the Firebird bridge's status", STATUS_SCHEMA),
     ]
+    if onboard:
+        specs.append(ChannelSpec("true_pose", topic(ifc.SIM_POSE), "foxglove.PoseInFrame",
+                                 "the sim's true pose in frame 'arena' (m), beside the estimate"))
     return {s.key: s for s in specs if camera or s.key != "camera"}

@@ -61,10 +61,11 @@ class _Listener(ServerListener):
 
 class FoxgloveView:
     def __init__(self, host: str, port: int, namespace: str = "", *, name: str = "gridnav viz",
-                 camera: bool = True, jpeg_quality: int = 0, frame_id: str = "arena"):
+                 camera: bool = True, jpeg_quality: int = 0, frame_id: str = "arena", onboard: bool = False):
         self.frame_id = frame_id
         self.jpeg_quality = int(jpeg_quality)
-        self.specs: dict[str, ChannelSpec] = channel_specs(namespace, camera=camera, jpeg=self.jpeg_quality > 0)
+        self.specs: dict[str, ChannelSpec] = channel_specs(namespace, camera=camera, jpeg=self.jpeg_quality > 0,
+                                                           onboard=onboard)
         self.context = foxglove.Context()
         self._lock = threading.Lock()
         self._subscribed: set[str] = set()          # topics a client subscribed to, since the last take
@@ -132,8 +133,9 @@ class FoxgloveView:
         self._log("grid_image", RawImage(timestamp=_now(), frame_id="grid", width=w, height=h, encoding="rgb8",
                                          step=3 * w, data=np.ascontiguousarray(rgb).tobytes()))
 
-    def send_pose(self, x: float, y: float, yaw: float) -> None:
-        self._log("pose", PoseInFrame(timestamp=_now(), frame_id=self.frame_id, pose=_pose(x, y, 0.0, yaw)))
+    def send_pose(self, x: float, y: float, yaw: float, key: str = "pose") -> None:
+        """A pose in the frame: the robot's (``pose``) or, on board, the sim's true one (``true_pose``)."""
+        self._log(key, PoseInFrame(timestamp=_now(), frame_id=self.frame_id, pose=_pose(x, y, 0.0, yaw)))
 
     def send_path(self, poses: Iterable[tuple[float, float, float]]) -> None:
         self._log("path", PosesInFrame(timestamp=_now(), frame_id=self.frame_id,

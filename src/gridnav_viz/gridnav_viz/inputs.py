@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from gridnav_core import interfaces as ifc
+from gridnav_core.onboard import OnboardLayout
 
 from .scene import VizModel
 
@@ -33,7 +34,19 @@ VIEWED = (
     Input("sim_episode", ifc.SIM_EPISODE, lambda m: m.data),
     Input("status", ifc.FIREBIRD_STATUS, lambda m: m.data),
 )
+#: What a view of the on-board graph reads instead (``onboard``): the mapper's state (what the
+#: robot knows) for the grid state, its map, and the sim's true pose beside the estimate.
+ONBOARD_VIEWED = (
+    Input("onboard_state", ifc.ONBOARD_GRID_STATE, lambda m: m),
+    Input("map", ifc.MAP, lambda m: (int(m.info.width), int(m.info.height), list(m.data))),
+    Input("true_pose", ifc.SIM_POSE, lambda m: (m.x, m.y, m.theta)),
+    *(i for i in VIEWED if i.kind != "state"),
+)
 EPISODE_KINDS = ("agent_episode", "sim_episode")
+
+
+def viewed(onboard: bool = False) -> tuple[Input, ...]:
+    return ONBOARD_VIEWED if onboard else VIEWED
 
 
 def apply(model: VizModel, kind: str, payload, t: float) -> dict | None:
@@ -44,6 +57,12 @@ def apply(model: VizModel, kind: str, payload, t: float) -> dict | None:
     spec = model.spec
     if kind == "state":
         model.on_state(ifc.read_state(payload, spec.rows, spec.cols, spec.bits_per_cell), t)
+    elif kind == "onboard_state":
+        model.on_onboard_state(ifc.read_state(payload, spec.rows, spec.cols, OnboardLayout(spec).bits_per_cell), t)
+    elif kind == "map":
+        model.on_map(*payload)
+    elif kind == "true_pose":
+        model.on_true_pose(*payload)
     elif kind == "pose":
         model.on_pose(*payload, t)
     elif kind == "action":

@@ -22,6 +22,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from gridnav_core.gridworld import Cell, GridSpec
+from gridnav_core.onboard import OnboardLayout
 
 from .geometry import ArenaFrame, yaw_of_heading
 
@@ -160,17 +161,27 @@ OBSTACLE_COLOR = (0.2, 0.63, 0.27, 1.0)
 ROBOT_COLOR = (0.15, 0.15, 0.2, 1.0)
 ACTION_COLOR = (0.9, 0.2, 0.1, 1.0)       # the heading it is about to take
 FACING_COLOR = (0.2, 0.45, 0.95, 1.0)     # the way it faces (from the pose)
+TRUTH_COLOR = (0.95, 0.55, 0.1, 0.6)      # the sim's true pose, beside the on-board estimate
 ROBOT_HEIGHT_M = 0.06
 
 
 def shapes(spec: GridSpec, frame: ArenaFrame, robot: tuple[float, float, float | None] | None,
-           action: int | None, obstacles: Sequence[Cell] = (), show_obstacles: bool = True) -> list[Shape]:
+           action: int | None, obstacles: Sequence[Cell] = (), show_obstacles: bool = True,
+           truth: tuple[float, float, float] | None = None) -> list[Shape]:
     """The markers: the goal row along the end line, the obstacles (``show_obstacles``), the robot
     at ``robot`` (x, y in cells, theta or None) as a cylinder, the way it faces (when theta is
-    known) and an arrow for the heading of ``action``, the move it is about to make."""
+    known) and an arrow for the heading of ``action``, the move it is about to make. ``truth``
+    (on board, in the sim): where the robot really is, a flat disc and an arrow beside the
+    estimate."""
     cell = frame.cell
     out = [Shape("goal", "cube", frame.width_m / 2, frame.height_m - cell / 2, 0.005,
                  0.0, (frame.width_m, cell, 0.01), GOAL_COLOR)]
+    if truth is not None:
+        tx, ty = frame.point(truth[0], truth[1])
+        d = 2 * min(frame.robot_radius_m, cell / 2)
+        out.append(Shape("truth", "cylinder", tx, ty, 0.004, 0.0, (d, d, 0.008), TRUTH_COLOR))
+        out.append(Shape("truth", "arrow", tx, ty, 0.01, yaw_of_heading(truth[2]),
+                         (0.5 * cell, 0.04 * cell, 0.1 * cell), TRUTH_COLOR, id=1))
     if show_obstacles:
         side = min(frame.obstacle_side_m, cell)
         for i, o in enumerate(sorted(obstacles)):
@@ -203,16 +214,18 @@ GOAL_RGB = (250, 205, 80)
 OBSTACLE_RGB = (50, 160, 70)
 GRID_RGB = (160, 160, 160)
 AGENT_RGB = (35, 35, 45)
+UNSEEN_RGB = (150, 150, 160)   # a cell the robot's own camera has not shown it yet (on board)
 ACTION_RGB = (220, 40, 30)
 AGENT_RADIUS_CELLS = 0.3
 ACTION_LENGTH_CELLS = 0.48
 
 
 def grid_picture(spec: GridSpec, state: np.ndarray | None, action: int | None = None,
-                 pixels_per_cell: int = 24) -> np.ndarray:
+                 pixels_per_cell: int = 24, unseen: np.ndarray | None = None) -> np.ndarray:
     """An RGB picture (rows * px, cols * px, 3) of a grid state as the camera would see it from
     above, row 0 at the top: free cells light grey, the goal row yellow, obstacles green, the
-    agent a dark disc with a red stroke towards ``action``'s heading; 1-pixel grid lines."""
+    agent a dark disc with a red stroke towards ``action``'s heading; 1-pixel grid lines.
+    ``unseen`` (rows * cols bools, on board): the cells the robot has not seen yet, darker."""
     px = int(pixels_per_cell)
     rows, cols = spec.rows, spec.cols
     img = np.empty((rows * px, cols * px, 3), dtype=np.uint8)
@@ -226,6 +239,8 @@ def grid_picture(spec: GridSpec, state: np.ndarray | None, action: int | None = 
         cells[~bits[:, :, spec.goal_bit]] = FREE_RGB
         cells[bits[:, :, spec.goal_bit]] = GOAL_RGB
         cells[bits[:, :, spec.obstacle_bit]] = OBSTACLE_RGB
+        if unseen is not None:
+            cells[np.asarray(unseen, bool).reshape(rows, cols)] = UNSEEN_RGB
         agent, _ = spec.decode(np.asarray(state).ravel())
     img[::px, :] = GRID_RGB
     img[:, ::px] = GRID_RGB
@@ -317,8 +332,8 @@ def check_pose(x: float, y: float, theta: float) -> None:
 
 # ------------------------------------------------------------------ the model
 #: What a change of the model asks to be shown again (the node maps each to its outputs).
-OCCUPANCY, PATH, MARKERS, PICTURE, POSE, ACTION, Q_VALUES, STATUS, EPISODE = (
-    "occupancy", "path", "markers", "picture", "pose", "action", "q_values", "status", "episode")
+OCCUPANCY, PATH, MARKERS, PICTURE, POSE, ACTION, Q_VALUES, STATUS, EPISODE, TRUE_POSE = (
+    "occupancy", "path", "markers", "picture", "pose", "action", "q_values", "status", "episode", "true_pose")
 
 
 class VizModel:
@@ -344,6 +359,9 @@ class VizModel:
         self.q: list[float | None] | None = None
         self.status: str | None = None
         self.episodes: dict[str, dict] = {}     # the last record of each source
+        self.map: list[int] | None = None       # on board: the mapper's map (frame 'arena'), -1 unknown
+        self.unseen: np.ndarray | None = None   # on board: the cells the robot has not seen yet
+        self.truth: tuple[float, float, float] | None = None   # on board in the sim: the true pose
         self._paths_at_state, self._added_at_state = self.path.paths, 0   # as the last state found them
         self.changed: set[str] = {MARKERS, PATH}
 
@@ -352,10 +370,13 @@ class VizModel:
         return changed
 
     # -------------------------------------------------------------- inputs
-    def on_state(self, state: np.ndarray, t: float) -> None:
+    def on_state(self, state: np.ndarray, t: float, new_layout: bool | None = None) -> None:
+        """A grid state; ``new_layout`` (None: other obstacles than the last state's) begins a new path."""
         agent, obstacles = self.spec.decode(state)
         obstacles = tuple(sorted(obstacles))
-        if self.obstacles is not None and obstacles != self.obstacles:
+        if new_layout is None:
+            new_layout = self.obstacles is not None and obstacles != self.obstacles
+        if new_layout:
             self._new_layout()
         if obstacles != self.obstacles:
             self.changed.add(OCCUPANCY)
@@ -377,6 +398,34 @@ class VizModel:
             self.changed.add(PATH)
         for p in fresh:
             self.path.add(p.x, p.y, p.theta)
+
+    def on_onboard_state(self, state: np.ndarray, t: float) -> None:
+        """An on-board state (rows x cols x 4): what the robot knows, drawn as a grid state with its
+        unseen cells darker."""
+        layout = OnboardLayout(self.spec)
+        bits = np.asarray(state).reshape(1, -1)
+        unseen = bits.reshape(self.spec.n_cells, layout.bits_per_cell)[:, layout.unseen_bit].astype(bool)
+        # The known obstacles grow as the robot looks around; a new map (more unseen, or an
+        # obstacle gone) is a new episode.
+        overhead = layout.overhead(bits)[0]
+        _, obstacles = self.spec.decode(overhead)
+        new = self.unseen is not None and (unseen.sum() > self.unseen.sum()
+                                           or not set(self.obstacles or ()) <= set(obstacles))
+        self.unseen = unseen
+        self.on_state(overhead, t, new_layout=new)
+
+    def on_map(self, width: int, height: int, data: Sequence[int]) -> None:
+        """The mapper's map: it is the occupancy grid shown (unknown cells included)."""
+        if (width, height) != (self.frame.cols, self.frame.rows) or len(data) != width * height:
+            raise InputError(f"a map of {width}x{height} cells ({len(data)} values); this arena is "
+                             f"{self.frame.cols}x{self.frame.rows}", "map size")
+        self.map = [int(v) for v in data]
+        self.changed.add(OCCUPANCY)
+
+    def on_true_pose(self, x: float, y: float, theta: float) -> None:
+        check_pose(x, y, theta)
+        self.truth = (float(x), float(y), float(theta))
+        self.changed |= {MARKERS, TRUE_POSE}
 
     def on_pose(self, x: float, y: float, theta: float, t: float) -> None:
         check_pose(x, y, theta)
@@ -418,16 +467,19 @@ class VizModel:
         return None
 
     def occupancy(self) -> list[int] | None:
+        if self.map is not None:
+            return self.map
         return None if self.obstacles is None else occupancy(self.frame, self.obstacles)
 
     def shapes(self, show_obstacles: bool = True) -> list[Shape]:
-        return shapes(self.spec, self.frame, self.robot(), self.action, self.obstacles or (), show_obstacles)
+        return shapes(self.spec, self.frame, self.robot(), self.action, self.obstacles or (), show_obstacles,
+                      self.truth)
 
     def path_poses(self) -> list[tuple[float, float, float]]:
         return self.path.poses(self.frame)
 
     def picture(self, pixels_per_cell: int = 24) -> np.ndarray:
-        return grid_picture(self.spec, self.state, self.action, pixels_per_cell)
+        return grid_picture(self.spec, self.state, self.action, pixels_per_cell, self.unseen)
 
     def q_record(self) -> dict | None:
         """The Q-values as the live view shows them: ``q`` (one per heading, in heading order),

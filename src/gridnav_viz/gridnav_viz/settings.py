@@ -21,6 +21,8 @@ DESCRIPTIONS = {
     "foxglove_jpeg_quality": "0: camera frames go raw; 1..100: as JPEG of this quality",
     "grid_pixels_per_cell": "pixels per cell of the grid state's picture",
     "log_throttle_s": "seconds between two log lines about the same kind of bad message",
+    "onboard": "true: the on-board graph's view (onboard/grid_state, map, the sim's true pose beside the estimate, "
+               "onboard/image_raw as the camera); bringup --onboard sets it",
 }
 
 

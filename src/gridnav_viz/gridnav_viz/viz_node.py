@@ -2,7 +2,10 @@
 
 Reads ``grid_state``, ``robot_pose``, ``action``, ``agent/q_values``, ``agent/episode``,
 ``sim/episode``, ``firebird/status`` (and ``camera/image_raw`` while a Foxglove client
-watches it) and publishes, in the fixed frame 'arena' (gridnav_viz.geometry), the latched
+watches it); with ``onboard`` (the on-board graph) ``onboard/grid_state`` (what the robot
+knows: its cells not seen yet are drawn darker), ``map`` (the occupancy shown, unknown cells
+included), ``sim/pose`` (the true pose, drawn beside the mapper's estimate) and
+``onboard/image_raw`` for the camera. It publishes, in the fixed frame 'arena' (gridnav_viz.geometry), the latched
 ``viz/occupancy`` (nav_msgs/OccupancyGrid), ``viz/path`` (nav_msgs/Path) and ``viz/markers``
 (visualization_msgs/MarkerArray); with ``foxglove_port`` set it serves the same and more to
 the Foxglove app (gridnav_viz.foxglove_view; docs/live_view.md). Types and QoS:
@@ -31,6 +34,7 @@ from gridnav_core.image import ImageError
 from gridnav_core.node import LogThrottle, ParameterError, declare_parameters, require, run, throttled
 
 from . import inputs, scene, settings
+from .channels import camera_topic
 from .geometry import ArenaFrame, quaternion, yaw_of_heading
 from .settings import DESCRIPTIONS, NODE_NAME, PARAMETERS_FILE
 
@@ -39,7 +43,7 @@ EVENT_QUEUE = 1000
 #: The Foxglove channels that show each kind of change of the model.
 _FOXGLOVE_KEYS = {scene.PICTURE: ("grid_image",), scene.POSE: ("pose",), scene.ACTION: ("action", "q_values"),
                   scene.Q_VALUES: ("q_values",), scene.STATUS: ("status",), scene.PATH: ("path",),
-                  scene.MARKERS: ("scene",)}
+                  scene.MARKERS: ("scene",), scene.TRUE_POSE: ("true_pose",)}
 _MARKER_TYPES = {"cube": Marker.CUBE, "cylinder": Marker.CYLINDER, "arrow": Marker.ARROW}
 
 
@@ -69,7 +73,7 @@ class VizNode(Node):
         self._ros_dirty: set[str] = set()
         self._path_cache: dict[int, tuple] = {}
         self.topics: dict[str, str] = {}
-        for viewed in inputs.VIEWED:
+        for viewed in inputs.viewed(p.onboard):
             t = viewed.topic
             sub = self.create_subscription(t.msg_type, t.name, self._storer(viewed.kind, viewed.convert), t.sub_qos())
             self.topics[viewed.kind] = sub.topic_name
@@ -80,7 +84,7 @@ class VizNode(Node):
             try:
                 self.view = FoxgloveView(p.foxglove_host, p.foxglove_port, self.get_namespace(),
                                          camera=p.foxglove_image_hz > 0, jpeg_quality=p.foxglove_jpeg_quality,
-                                         frame_id=self.frame.frame_id)
+                                         frame_id=self.frame.frame_id, onboard=p.onboard)
             except ViewError as exc:
                 raise ParameterError(f"{NODE_NAME}: {exc} (foxglove_port:=0 turns the server off, "
                                      f"-1 takes any free port)") from None
@@ -210,6 +214,9 @@ class VizNode(Node):
         elif key == "pose" and m.pose is not None:
             x, y = self.frame.point(m.pose[0], m.pose[1])
             view.send_pose(x, y, yaw_of_heading(m.pose[2]))
+        elif key == "true_pose" and m.truth is not None:
+            x, y = self.frame.point(m.truth[0], m.truth[1])
+            view.send_pose(x, y, yaw_of_heading(m.truth[2]), key="true_pose")
         elif key == "action" and m.action is not None:
             view.send_json(key, m.action_record())
         elif key == "q_values" and m.q is not None:
@@ -227,7 +234,7 @@ class VizNode(Node):
         """Read the camera only while a Foxglove client watches it (a 1 MB frame 30 times a second)."""
         watched = self.view.watched("camera")
         if watched and self._camera_sub is None:
-            t = ifc.CAMERA_IMAGE
+            t = camera_topic(self.p.onboard)
             self._camera_sub = self.create_subscription(t.msg_type, t.name, self._on_camera, t.sub_qos())
             self.topics["camera"] = self._camera_sub.topic_name
         elif not watched and self._camera_sub is not None:
