@@ -51,6 +51,22 @@ def test_aborted_episodes_are_counted_apart_and_collisions_say_what_the_robot_wa
     assert transfer.contact_command({"command_at_contact": None}) == "command not recorded"
 
 
+def test_on_board_collisions_are_told_apart_by_pose_map_and_motion_and_the_pose_error_is_reported():
+    lost = {**episode("collision", [4.5, 3.2], [3, 4]), "pose_error_cells": 0.7}
+    unknown_block = {**episode("collision", [4.5, 3.2], [3, 4]), "pose_error_cells": 0.1}
+    scraped = {**episode("collision", [4.5, 4.1], [3, 5], 0.05), "pose_error_cells": 0.1}
+    assert [transfer.collision_cause(e) for e in (lost, unknown_block, scraped, None)] == \
+        ["pose", "map", "motion", "pose"]
+    records = [{"phase": "test", "trained": 0, "outcome": "collision", "episode": e}
+               for e in (lost, unknown_block, scraped)]
+    records += [{"phase": "test", "trained": 0, "outcome": "success",
+                 "episode": {**episode("success"), "pose_error_cells": v}} for v in (0.05, 0.1, 0.2)]
+    records.append({"phase": "test", "trained": 0, "outcome": "aborted",
+                    "episode": {**episode("aborted"), "pose_error_cells": 9.0}})     # not scored
+    table = "\n".join(transfer.onboard_table({"zero-shot": {"records": records}}))
+    assert "| zero-shot | 6 | 0.208 | 0.700 | 0.700 | 1 | 1 | 1 |" in table, table
+
+
 def test_a_referee_takes_the_first_report_whose_end_the_agent_saw():
     unseen, seen = {"episode": 1, "outcome": "unseen"}, {"episode": 2, "outcome": "collision"}
     assert transfer.seen_report([], 0) is None

@@ -16,6 +16,11 @@ learning agents between training blocks (ε-greedy, learning) and test blocks (g
 learning) with ``/agent/set_learning``, and counts outcomes from ``/sim/episode``.
 Accuracy is the paper's: the share of test episodes that reach the goal line without a
 collision within the step limit. Results go to ``docs/results/transfer/`` (or ``--out``).
+
+``--onboard`` runs the on-board graph instead (bringup --onboard: the robot's own camera
+rendered from its true pose through the physical camera model, on-board perception, the
+mapper, an onboard policy, turn, look, drive); the report adds each test episode's pose
+error at its end (the mapper's estimate against the truth) and a cause for each collision.
 """
 
 from __future__ import annotations
@@ -181,6 +186,8 @@ def physical_graph(name: str, agent: dict, seed: int, args, workdir: Path, domai
             shutil.copy(args.arena, folder / "arena.yaml")
         env["GRIDNAV_CONFIG_DIR"] = str(folder)
     argv = [supervise.find_executable("bringup"), "--config", str(cfg), "--time-scale", str(args.time_scale)]
+    if getattr(args, "onboard", False):
+        argv += ["--onboard"] + (["--policy", agent["policy"]] if agent.get("policy") else [])
     argv += (["--domain-id", str(domain)] if domain is not None else []) + (["--namespace", namespace] if namespace else [])
     proc = supervise.Process(argv, name=f"bringup-{name}", env=env, cwd=workdir, log_path=log_path)
     return proc, log_path
@@ -280,6 +287,9 @@ def main(argv=None) -> int:
     ap.add_argument("--arena", help="a variant of config/arena.yaml to run the physical world with")
     ap.add_argument("--bridge-aim", choices=["heading", "cell_centre"],
                     help="the bridge's aim parameter (default: config/firebird.yaml's)")
+    ap.add_argument("--onboard", action="store_true",
+                    help="the on-board graph (bringup --onboard) with an onboard policy; the report adds the pose "
+                         "error at each episode's end and each collision's cause")
     ap.add_argument("--max-minutes", type=float, default=0.0,
                     help="stop training after this long, then run one last test block (0: no limit)")
     ap.add_argument("--out", default="docs/results/transfer")
@@ -294,7 +304,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     workdir = Path(tempfile.mkdtemp(prefix="gridnav-transfer-"))
     learn = dict(mode="train", run_dir=str(workdir), checkpoint_every=args.test_every,
-                 updates_per_move=args.updates_per_move, learning_starts=100, batch_size=64)
+                 updates_per_move=args.updates_per_move, learning_starts=100, batch_size=64,
+                 **({"preset": "onboard"} if args.onboard else {}))
     conditions = {
         "zero-shot": Condition("zero-shot", dict(mode="infer", policy=str(policy)),
                                [("test", args.zero_shot_episodes)], seed=101),
@@ -443,6 +454,45 @@ def failure_table(results: dict) -> list[str]:
     return lines
 
 
+POSE_LOST_CELLS = 0.5   # an estimate this far from the truth no longer names the robot's cell
+
+
+def collision_cause(episode: dict | None) -> str:
+    """Why an on-board episode collided: ``pose`` (the estimate at the end was half a cell or more
+    from the truth: the robot believed itself elsewhere), ``map`` (the pose was right and the
+    robot's centre drove into the obstacle's cell: the map did not hold that block where the
+    robot went), ``motion`` (pose right, but the round footprint scraped a block beside the
+    path: drift or a turn error the grid world does not have)."""
+    episode = episode or {}
+    error = episode.get("pose_error_cells")
+    if error is None or error >= POSE_LOST_CELLS:
+        return "pose"
+    return "map" if failure_kind(episode) == "centre entered the obstacle's cell" else "motion"
+
+
+def onboard_table(results: dict) -> list[str]:
+    """The on-board figures: the pose error at each scored test episode's end, collisions by cause."""
+    lines = ["", "On board: the mapper's pose error at the end of each scored test episode (its last estimate "
+             "at rest against the sim's truth, cells), and the collisions by cause (pose: the estimate half a cell "
+             "or more off; map: the pose right and the centre drove into the block's cell; motion: the footprint "
+             "scraped a block beside the path):", "",
+             "| condition | episodes with an error | mean | p95 | max | collisions: pose | map | motion |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, res in results.items():
+        tests = [r for r in res["records"] if r["phase"] == "test" and r["outcome"] not in UNSCORED]
+        errors = sorted(e["pose_error_cells"] for r in tests if (e := r.get("episode"))
+                        and e.get("pose_error_cells") is not None)
+        causes = [collision_cause(r.get("episode")) for r in tests if r["outcome"] == "collision"]
+        if errors:
+            p95 = errors[min(len(errors) - 1, math.ceil(0.95 * len(errors)) - 1)]
+            figures = f"{sum(errors) / len(errors):.3f} | {p95:.3f} | {errors[-1]:.3f}"
+        else:
+            figures = "- | - | -"
+        lines.append(f"| {name} | {len(errors)} | {figures} | " + " | ".join(str(causes.count(k)) for k in
+                                                                              ("pose", "map", "motion")) + " |")
+    return lines
+
+
 def robot_text(results: dict) -> str:
     """The robot each condition's sim drew from its seed (one for the whole run): its wheels' speed factors."""
     parts = []
@@ -487,13 +537,16 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
     plt.close(fig)
     rows = sorted({b["trained"] for r in results.values() for b in r["blocks"]})
     names = list(results)
-    lines = ["# Sim-to-real transfer in the physical arena model", "",
+    onboard = getattr(args, "onboard", False)
+    lines = ["# Sim-to-real transfer in the physical arena model" + (": the on-board graph" if onboard else ""), "",
              f"Command: `{command}`  ",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; conditions ran side by "
              f"side; {seconds / 60:.0f} min in all; {'finished' if final else 'IN PROGRESS, written'} "
              f"{time.strftime('%Y-%m-%d %H:%M')}.  ",
              f"Simulator-trained policy: `{policy}`. Arena model: `{args.arena or 'config/arena.yaml'}`; "
              f"bridge aim: {args.bridge_aim or 'config/firebird.yaml'}. "
+             + ("The on-board graph (bringup --onboard): the robot's own camera, on-board perception, the "
+                "mapper, turn, look, drive. " if onboard else "") +
              f"Scenario dynamic-dynamic, random obstacle count; physical world, "
              f"serial mode, robot speed x{args.time_scale:g}; test blocks of {args.test_episodes} greedy episodes "
              f"(zero-shot: {args.zero_shot_episodes}).{robot_text(results)}", "",
@@ -514,6 +567,8 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
                          + (f", {b['aborted']} aborted" if b["aborted"] else ""))
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     lines += failure_table(results)
+    if getattr(args, "onboard", False):
+        lines += onboard_table(results)
     short = [c.name for c in conds if c.cut_short]
     if short:
         lines += ["", f"Training stopped by `--max-minutes` before the end of the schedule: {', '.join(short)} "
