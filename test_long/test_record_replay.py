@@ -97,7 +97,10 @@ def test_a_recorded_session_replays_into_perception_and_the_agent(policy,  # noq
                                "--rate", "0.5", "--wait-for-subscribers", "30", domain_id=replay_domain, env=SHIM)
             assert play.proc.wait(180) == 0, play.output()
             replayed = replay.wait_for_count("/action", len(actions), timeout=20)
-            assert [m.data for m in replayed] == actions
+            # (Once, in 8 runs here, the replay's first action was the recording's second, its
+            # state a cell on: the logs below say which message the replayed agent missed.)
+            assert [m.data for m in replayed] == actions, (agent.output()[-3000:], perception.output()[-2000:],
+                                                           play.output()[-1000:])
         finally:
             agent.stop()
             perception.stop()

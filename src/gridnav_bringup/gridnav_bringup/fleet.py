@@ -411,6 +411,9 @@ def wait_until_ready(referees: dict, graphs: dict, learner, link: "LearnerLink",
                     raise RuntimeError(f"the learner exited with {learner.returncode}")
                 if time.monotonic() > deadline or STOP.is_set():
                     raise TimeoutError(f"/{name}'s {client.srv_name} not up within {timeout:g} s")
+        # Each sim's first episode is refereed, not reset: its record must not end before the
+        # referee's subscription has matched the sim (a loaded run lost one: "stuck").
+        referee.wait_listening(max(0.0, deadline - time.monotonic()), graphs[name][0].alive)
 
     def all_present(status) -> bool:
         return sum(bool(r.get("present")) for r in status["robots"].values()) >= len(referees)

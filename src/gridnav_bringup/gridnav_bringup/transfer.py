@@ -88,10 +88,11 @@ class Referee:
         self.episodes: list[dict] = []
         self.agent_episodes: list[dict] = []
         self.cond = threading.Condition()
-        self.node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.absolute(namespace), self._on_episode,
-                                      ifc.SIM_EPISODE.sub_qos())
-        self.node.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.absolute(namespace),
-                                      self._on_agent_episode, ifc.AGENT_EPISODE.sub_qos())
+        self._subscriptions = (
+            self.node.create_subscription(ifc.SIM_EPISODE.msg_type, ifc.SIM_EPISODE.absolute(namespace),
+                                          self._on_episode, ifc.SIM_EPISODE.sub_qos()),
+            self.node.create_subscription(ifc.AGENT_EPISODE.msg_type, ifc.AGENT_EPISODE.absolute(namespace),
+                                          self._on_agent_episode, ifc.AGENT_EPISODE.sub_qos()))
         self.reset_client = self.node.create_client(self.Trigger, ifc.RESET.absolute(namespace))
         self.learning_client = self.node.create_client(self.SetBool, ifc.SET_LEARNING.absolute(namespace))
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -110,6 +111,23 @@ class Referee:
 
     def call(self, client, request, timeout=30.0):
         return call_service(client, request, timeout)
+
+    def listening(self) -> bool:
+        """Both episode topics matched with their publishers (the sim's, the agent's). The records
+        are volatile: one that ends before its topic has matched is lost, and its episode counts
+        as stuck (a fleet's first episode, which the sim starts by itself, once did)."""
+        return all(sub.get_publisher_count() > 0 for sub in self._subscriptions)
+
+    def wait_listening(self, timeout: float, alive=lambda: True) -> None:
+        """Until :meth:`listening`; TimeoutError after ``timeout`` s, RuntimeError once ``alive()`` is false."""
+        deadline = time.monotonic() + timeout
+        while not self.listening():
+            if not alive():
+                raise RuntimeError("the graph exited before its episode topics matched")
+            if time.monotonic() > deadline or STOP.is_set():
+                raise TimeoutError(f"{self.node.get_name()}: sim/episode or agent/episode not matched within "
+                                   f"{timeout:g} s")
+            time.sleep(0.05)
 
     def set_learning(self, on: bool) -> None:
         self.call(self.learning_client, self.SetBool.Request(data=on))
@@ -198,6 +216,11 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
     proc, log_path = physical_graph(cond.name, cond.agent, cond.seed, args, workdir, domain)
     referee = Referee(domain, cond.name)
     print(f"[{cond.name}] graph started (ROS domain {domain}); its log: {log_path}", flush=True)
+    try:
+        referee.wait_listening(STARTUP_S, proc.alive)
+    except RuntimeError:
+        referee.close()
+        raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}") from None
     episode_timeout = 120.0 / args.time_scale + 60.0
     trained = 0
     try:
@@ -237,6 +260,7 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
 
 
 STOP = threading.Event()   # Ctrl-C or SIGTERM: every condition stops after its current episode
+STARTUP_S = 120.0          # for a graph to come up (torch and a camera in each of its processes)
 
 
 def _stop(signum, frame):
