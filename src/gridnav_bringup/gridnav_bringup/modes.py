@@ -267,8 +267,8 @@ MODES: tuple[Mode, ...] = (
                             alone="is the console's address and goes with --console"),),
          check_value=_tcp_port("--console", CONSOLE_DEFAULT),
          enables=(CONSOLE,), sets={CONSOLE: {"port": OptionValue(), "bind": OptionValue("console_bind")}}),
-    Mode(option=Option("--onboard", "the robot's own forward camera instead of the overhead one (sim world grid, "
-                       "serial mode): the sim renders onboard/image_raw, onboard_perception and the mapper take "
+    Mode(option=Option("--onboard", "the robot's own forward camera instead of the overhead one (the sim, "
+                       "either world, serial mode): the sim renders onboard/image_raw, onboard_perception and the mapper take "
                        "perception's place (map, onboard/grid_state, robot_pose), the agent runs an onboard policy "
                        "(--policy) and the bridge turns, looks, drives", {"action": "store_true"}),
          refuses=(Refusal("--camera", "is the overhead camera's real-robot graph; --onboard renders the robot's own "
