@@ -119,12 +119,13 @@ class Referee:
         return all(sub.get_publisher_count() > 0 for sub in self._subscriptions)
 
     def wait_listening(self, timeout: float, alive=lambda: True) -> None:
-        """Until :meth:`listening`; TimeoutError after ``timeout`` s, RuntimeError once ``alive()`` is false."""
+        """Until :meth:`listening`, or Ctrl-C (STOP: the caller stops); TimeoutError after ``timeout`` s,
+        RuntimeError once ``alive()`` is false."""
         deadline = time.monotonic() + timeout
-        while not self.listening():
+        while not self.listening() and not STOP.is_set():
             if not alive():
                 raise RuntimeError("the graph exited before its episode topics matched")
-            if time.monotonic() > deadline or STOP.is_set():
+            if time.monotonic() > deadline:
                 raise TimeoutError(f"{self.node.get_name()}: sim/episode or agent/episode not matched within "
                                    f"{timeout:g} s")
             time.sleep(0.05)
