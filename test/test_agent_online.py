@@ -55,10 +55,10 @@ def test_tracker_rewards_moves_like_the_simulator_and_ends_episodes():
     _, _, act = t.observe(state((3, 4), [(2, 5)]))
     assert act
     t.acted(state((3, 4), [(2, 5)]), N)
-    tr, summary, act = t.observe(state((2, 4), [(2, 5)]))
+    [tr], summary, act = t.observe(state((2, 4), [(2, 5)]))
     assert (tr.reward, tr.terminal, tr.outcome, summary, act) == (-1.0, False, "move", None, True)
     t.acted(state((2, 4), [(2, 5)]), E)
-    tr, summary, act = t.observe(state((2, 5), [(2, 5)]))   # the agent bit on the obstacle: collision
+    [tr], summary, act = t.observe(state((2, 5), [(2, 5)]))   # the agent bit on the obstacle: collision
     assert (tr.reward, tr.terminal, tr.outcome) == (-25.0, True, "collision")
     assert (summary.outcome, summary.steps, act) == ("collision", 2, False)
     # the same picture again is still the old episode; a new layout starts the next one
@@ -66,7 +66,7 @@ def test_tracker_rewards_moves_like_the_simulator_and_ends_episodes():
     _, _, act = t.observe(state((1, 0)))
     assert act and t.in_episode
     t.acted(state((1, 0)), NE)
-    tr, summary, _ = t.observe(state((0, 1)))
+    [tr], summary, _ = t.observe(state((0, 1)))
     assert (tr.reward, summary.outcome) == (25.0, "success")
 
 
@@ -74,10 +74,10 @@ def test_tracker_handles_a_real_move_that_ends_elsewhere_and_bumps():
     t = EpisodeTracker(SPEC)
     t.observe(state((4, 0)))
     t.acted(state((4, 0)), 6)                       # west into the wall
-    tr, _, _ = t.observe(state((4, 0)))
+    [tr], _, _ = t.observe(state((4, 0)))
     assert (tr.reward, tr.outcome) == (-5.0, "bump")
     t.acted(state((4, 0)), N)
-    tr, _, _ = t.observe(state((3, 1)))             # slipped one cell east on the way north
+    [tr], _, _ = t.observe(state((3, 1)))             # slipped one cell east on the way north
     assert tr.reward == -1.0 and tr.outcome == "move"
 
 
@@ -87,7 +87,7 @@ def test_tracker_times_out_at_the_step_limit():
     t.observe(s)
     for i in range(SPEC.max_steps):
         t.acted(s, 4)                               # south into the wall, forever
-        tr, summary, act = t.observe(s)
+        [tr], summary, act = t.observe(s)
     assert tr.outcome == "timeout" and not tr.terminal and summary.outcome == "timeout"
     assert t.observe(s)[2] is False                 # waits for the arena to be set up again
 
@@ -96,7 +96,7 @@ def test_charge_goal_move_matches_the_trainer():
     t = EpisodeTracker(SPEC, charge_goal_move=True)
     t.observe(state((1, 3)))
     t.acted(state((1, 3)), NE)
-    tr, _, _ = t.observe(state((0, 4)))
+    [tr], _, _ = t.observe(state((0, 4)))
     assert tr.reward == pytest.approx(25.0 - 1.41)
 
 
@@ -111,7 +111,7 @@ def test_online_learner_explores_learns_and_can_be_switched_to_greedy():
     assert len(actions) == 8                        # ε = 1: uniform
     for _ in range(4):
         t.acted(s0, N)
-        tr, _, _ = t.observe(s1)
+        [tr], _, _ = t.observe(s1)
         ol.store(tr)
         t.observe(s0)
     assert ol.owed_updates == 3 and ol.update_some(10) == 3 and ol.owed_updates == 0
@@ -125,10 +125,10 @@ def test_a_reset_the_agent_did_not_see_coming_is_not_learned_from():
     t = EpisodeTracker(SPEC)
     t.observe(state((1, 4), [(3, 3)]))
     t.acted(state((1, 4), [(3, 3)]), N)
-    tr, summary, act = t.observe(state((6, 2), [(2, 2), (5, 5)]))   # a new layout, not the goal frame
-    assert tr is None and summary.outcome == "unseen" and act and t.in_episode and t.steps == 0
+    found, summary, act = t.observe(state((6, 2), [(2, 2), (5, 5)]))   # a new layout, not the goal frame
+    assert found == [] and summary.outcome == "unseen" and act and t.in_episode and t.steps == 0
     t.acted(state((6, 2), [(2, 2), (5, 5)]), N)
-    tr, _, _ = t.observe(state((5, 2), [(2, 2), (5, 5)]))
+    [tr], _, _ = t.observe(state((5, 2), [(2, 2), (5, 5)]))
     assert tr.reward == -1.0
 
 

@@ -43,7 +43,7 @@ from .learner import DQNLearner, LearnerSettings
 from .networks import build_featurizer, build_network, describe
 from .bridge_hold import HOLDING, BridgeHold
 from .devices import device_problem
-from .online import (EpisodeTracker, OnboardEpisodeTracker, OnlineLearner, OnlineSettings, StepGate, Transition,
+from .online import (EpisodeTracker, OnboardEpisodeTracker, OnlineLearner, OnlineSettings, StepGate,
                      onboard_state_problem, state_problem)
 from .policy import check_serves, load_network, load_policy, state_read
 from .presets import NetworkSpec, load_preset
@@ -348,8 +348,7 @@ class AgentNode(Node):
         obs = self._state.astype(np.float32)
         self._state = None  # each state is used once
         found, summary, may_act = self.tracker.observe(obs)
-        # (the overhead tracker finds at most one transition per state, the on-board one a list)
-        for transition in ([found] if isinstance(found, Transition) else found or ()):
+        for transition in found:
             # Every real move is kept (recorded, or learned by a fleet learner), learning or not.
             self.transition_pub.publish(transitions.to_message(transition.record(self.spec, self.bits)))
             if self.online is not None and self.online.explore:

@@ -156,13 +156,16 @@ class EpisodeTracker:
         self._prev: tuple[np.ndarray, Cell, int] | None = None  # obs, agent cell, action
         self._ended_on: np.ndarray | None = None
 
-    def observe(self, obs: np.ndarray) -> tuple[Transition | None, EpisodeSummary | None, bool]:
-        """A fresh state after the last move: (transition, finished episode, may act now)."""
+    def observe(self, obs: np.ndarray) -> tuple[list[Transition], EpisodeSummary | None, bool]:
+        """A fresh state after the last move: (its transition, or none; finished episode; may act now).
+
+        A list, as :meth:`OnboardEpisodeTracker.observe` gives, which can learn one drive from two states."""
         agent, obstacles = parse_state(self.spec, obs)
         if agent is None:
-            return None, None, False
+            return [], None, False
         terminal_now = agent in obstacles or self.spec.is_goal(agent)
-        transition = summary = None
+        found: list[Transition] = []
+        summary = None
         if self.in_episode and self._prev is not None and self._reset_unseen(agent, obstacles):
             # The arena was set up anew before the end of the episode came into view: the move
             # cannot be scored, so it is dropped rather than learned from.
@@ -178,22 +181,22 @@ class EpisodeTracker:
             timeout = not out.terminated and self.steps >= self.spec.max_steps
             kind = ("success" if out.success else "collision" if out.collision
                     else "timeout" if timeout else "bump" if out.bumped else "move")
-            transition = Transition(prev_obs, action, reward, obs.copy(), out.terminated, kind, out.reward,
-                                    self.episode + 1)
+            found = [Transition(prev_obs, action, reward, obs.copy(), out.terminated, kind, out.reward,
+                                self.episode + 1)]
             self._prev = None
             if out.terminated or timeout:
                 summary = self._finish("success" if out.success else "collision" if out.collision else "timeout", obs)
-                return transition, summary, False
+                return found, summary, False
         if not self.in_episode:
             if terminal_now:
                 self._candidate, self._candidate_seen = None, 0   # the end in view again: start counting anew
-                return transition, summary, False
+                return found, summary, False
             if not self._arena_set_up_again(obs, agent, obstacles):
-                return transition, summary, False   # still the old episode's picture
+                return found, summary, False   # still the old episode's picture
             self.in_episode = True
             self.steps, self.ret = 0, 0.0
             self._ended_on, self._candidate, self._candidate_seen = None, None, 0
-        return transition, summary, True
+        return found, summary, True
 
     def _arena_set_up_again(self, obs: np.ndarray, agent: Cell, obstacles: frozenset[Cell]) -> bool:
         """After an episode: has the arena been set up for the next one?

@@ -268,9 +268,9 @@ MODES: tuple[Mode, ...] = (
          check_value=_tcp_port("--console", CONSOLE_DEFAULT),
          enables=(CONSOLE,), sets={CONSOLE: {"port": OptionValue(), "bind": OptionValue("console_bind")}}),
     Mode(option=Option("--onboard", "the robot's own forward camera instead of the overhead one (the sim, "
-                       "either world, serial mode): the sim renders onboard/image_raw, onboard_perception and the mapper take "
-                       "perception's place (map, onboard/grid_state, robot_pose), the agent runs an onboard policy "
-                       "(--policy) and the bridge turns, looks, drives", {"action": "store_true"}),
+                       "either world, serial mode): the sim renders onboard/image_raw, onboard_perception and the "
+                       "mapper take perception's place (map, onboard/grid_state, robot_pose), the agent runs an "
+                       "onboard policy (--policy) and the bridge turns, looks, drives", {"action": "store_true"}),
          refuses=(Refusal("--camera", "is the overhead camera's real-robot graph; --onboard renders the robot's own "
                           "camera in the sim"),
                   Refusal("--mode", "is the sim's; --onboard runs in serial mode (the bridge plays turn, look, drive)"),

@@ -217,14 +217,13 @@ def run_condition(cond: Condition, args, domain: int, workdir: Path, deadline: f
     proc, log_path = physical_graph(cond.name, cond.agent, cond.seed, args, workdir, domain)
     referee = Referee(domain, cond.name)
     print(f"[{cond.name}] graph started (ROS domain {domain}); its log: {log_path}", flush=True)
-    try:
-        referee.wait_listening(STARTUP_S, proc.alive)
-    except RuntimeError:
-        referee.close()
-        raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}") from None
     episode_timeout = 120.0 / args.time_scale + 60.0
     trained = 0
     try:
+        try:
+            referee.wait_listening(STARTUP_S, proc.alive)
+        except RuntimeError:
+            raise RuntimeError(f"bringup for {cond.name} exited with {proc.returncode}; see {log_path}") from None
         for phase, n in cond.schedule:
             if cond.cut_short and phase == "train":
                 break   # the time is up: the test block after the last training has run
@@ -556,7 +555,8 @@ def report(conds: list[Condition], args, policy: Path, out: Path, seconds: float
     ax.set_ylabel("test accuracy in the physical arena (%)")
     ax.set_ylim(0, 101)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    if ax.get_legend_handles_labels()[0]:   # nothing to label before a condition's first test block
+        ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(out / "transfer.png")
     plt.close(fig)

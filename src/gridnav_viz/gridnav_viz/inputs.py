@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from gridnav_core import interfaces as ifc
-from gridnav_core.onboard import OnboardLayout
 
 from .scene import VizModel
 
@@ -58,7 +57,7 @@ def apply(model: VizModel, kind: str, payload, t: float) -> dict | None:
     if kind == "state":
         model.on_state(ifc.read_state(payload, spec.rows, spec.cols, spec.bits_per_cell), t)
     elif kind == "onboard_state":
-        model.on_onboard_state(ifc.read_state(payload, spec.rows, spec.cols, OnboardLayout(spec).bits_per_cell), t)
+        model.on_onboard_state(ifc.read_state(payload, spec.rows, spec.cols, model.onboard.bits_per_cell), t)
     elif kind == "map":
         model.on_map(*payload)
     elif kind == "true_pose":

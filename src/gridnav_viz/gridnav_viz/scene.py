@@ -347,6 +347,7 @@ class VizModel:
     def __init__(self, spec: GridSpec, frame: ArenaFrame, *, jump_cells: float = 1.5,
                  min_step_cells: float = 0.05, max_path_points: int = 2000, pose_timeout_s: float = 1.0):
         self.spec, self.frame = spec, frame
+        self.onboard = OnboardLayout(spec)      # the on-board state's layout (on_onboard_state)
         self.pose_timeout_s = pose_timeout_s
         self.path = PathTracker(jump_cells, min_step_cells, max_path_points)
         self.state: np.ndarray | None = None
@@ -402,7 +403,7 @@ class VizModel:
     def on_onboard_state(self, state: np.ndarray, t: float) -> None:
         """An on-board state (rows x cols x 4): what the robot knows, drawn as a grid state with its
         unseen cells darker."""
-        layout = OnboardLayout(self.spec)
+        layout = self.onboard
         bits = np.asarray(state).reshape(1, -1)
         unseen = bits.reshape(self.spec.n_cells, layout.bits_per_cell)[:, layout.unseen_bit].astype(bool)
         # The known obstacles grow as the robot looks around; a new map (more unseen, or an
